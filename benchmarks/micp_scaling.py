@@ -66,7 +66,8 @@ TARGETS = {"four_bar": compact_four_bar, "five_node": compact_five_node}
 
 @dataclass(frozen=True)
 class Run:
-    """One benchmark run: target, solver, relaxation, (K, T, S), MIP start or not, time limit."""
+    """One benchmark run: target, solver, relaxation, (K, T, S), MIP start or not, time limit,
+    anchor cuts (``MICPOptions.anchor_cuts``)."""
 
     target: str
     solver: str
@@ -76,21 +77,27 @@ class Run:
     S: int
     start: bool
     time_limit: float
+    anchor: str = "fixed"
 
 
-def grid(targets, solvers, relaxations, configs, start: bool, time_limit: float) -> list[Run]:
+def grid(targets, solvers, relaxations, configs, start: bool, time_limit: float, anchor: str = "fixed") -> list[Run]:
     """The product of its arguments as runs (five-node targets only where K >= 5)."""
-    return [Run(t, s, r, K, T, S, start, time_limit)
+    return [Run(t, s, r, K, T, S, start, time_limit, anchor)
             for t, s, r, (K, T, S) in itertools.product(targets, solvers, relaxations, configs)
             if K >= len(TARGETS[t]().nodes)]
 
 
-QUICK = (grid(["four_bar"], ["highs"], ["sector", "pwl"], [(4, 8, 5), (4, 8, 9), (5, 10, 9)], True, 60)
+GOALS = [(4, 8, 9), (5, 10, 9)]
+"""The speed goals' (K, T, S)."""
+
+QUICK = (grid(["four_bar"], ["highs"], ["sector", "pwl"], [(4, 8, 5), *GOALS], True, 60)
          + grid(["five_node"], ["highs"], ["sector", "pwl"], [(5, 10, 9)], True, 60)
+         + grid(TARGETS, ["highs"], ["sector"], GOALS, True, 60, anchor="none")
          + grid(["four_bar"], ["scip"], ["sector", "pwl"], [(4, 8, 5)], True, 60)
          + grid(["four_bar"], ["highs"], ["sector"], [(4, 8, 9)], False, 120))
-"""About 7-10 minutes on 2 shared cores: the speed goals' configurations with a start (60 s
-limit, the goal), SCIP on the smallest one and one 120 s no-start run."""
+"""About 10-12 minutes on 2 shared cores: the speed goals' configurations with a start (60 s
+limit, the goal), the same without the anchor cuts (ablation), SCIP on the smallest one and one
+120 s no-start run."""
 
 FULL = (grid(TARGETS, ["highs", "scip"], ["sector", "pwl"],
              [(4, 6, 9), (4, 8, 5), (4, 8, 9), (4, 8, 17), (4, 10, 9), (4, 12, 9),
@@ -160,7 +167,7 @@ def measure(run: Run, threads: int, scip_sos: str) -> dict:
     """Sizes, build time, solve outcome and exact error of one run."""
     linkage = TARGETS[run.target]()
     target = simulate(linkage, run.T).end_effector_path
-    options = MICPOptions(max_nodes=run.K, pieces=run.S, quadratic="outer",
+    options = MICPOptions(max_nodes=run.K, pieces=run.S, quadratic="outer", anchor_cuts=run.anchor,
                           sos=scip_sos if run.solver == "scip" else "log", length_relaxation=run.relaxation)
     started = time.perf_counter()
     model = build_model(target, options)
@@ -179,13 +186,14 @@ def measure(run: Run, threads: int, scip_sos: str) -> dict:
     return row
 
 
-COLUMNS = ("target", "solver", "relaxation", "K", "T", "S", "start", "binaries", "continuous", "constraints",
+COLUMNS = ("target", "solver", "relaxation", "anchor", "K", "T", "S", "start", "binaries", "continuous", "constraints",
            "build_s", "status", "wall_s", "first_incumbent_s", "gap", "objective", "nodes_used", "rms_rel", "valid")
 
 
 def label(row: dict) -> str:
-    """The plot series of a row: solver, relaxation and whether it had a start."""
-    return f"{row['solver']} {row['relaxation']}" + ("" if row["start"] else " (no start)")
+    """The plot series of a row: solver, relaxation, whether it had a start and anchor cuts."""
+    return (f"{row['solver']} {row['relaxation']}" + ("" if row["start"] else " (no start)")
+            + ("" if row.get("anchor", "fixed") == "fixed" else f" (anchor {row['anchor']})"))
 
 
 def draw(rows: list[dict], path) -> None:

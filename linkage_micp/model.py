@@ -51,6 +51,8 @@ import numpy as np
 import pyomo.environ as pyo
 from numpy.typing import ArrayLike
 
+from linkage_micp.anchor_bounds import anchor_bounds
+from linkage_micp.blocks.anchor import EndEffectorAnchorCuts
 from linkage_micp.blocks.connectivity import Connectivity
 from linkage_micp.blocks.distance import RodVectors
 from linkage_micp.blocks.equidistance import Equidistance
@@ -74,8 +76,13 @@ HiGHS, four-bar target from the true start: (K, T) = (4, 6) proven in 7.7 s with
 MIN_SAMPLES = 4
 """Fewest target rows the MICP accepts (below that, the crank motion is not pinned down)."""
 
+ANCHOR_CUTS = ("fixed", "all", "none")
+"""Values of :attr:`MICPOptions.anchor_cuts`."""
+ANCHOR_PRECISION = 0.01
+"""The anchor bounds are computed to ``ANCHOR_PRECISION * weight`` (finer cannot change a proof)."""
+
 HANDLES = ("state", "connectivity", "influence", "drive", "rods", "lengths", "min_length",
-           "crank", "crank_min_length", "crank_length", "orientation", "sectors", "objective")
+           "crank", "crank_min_length", "crank_length", "orientation", "sectors", "objective", "anchor")
 """Names of the model's blocks; ``model.handles`` holds those the chosen options build."""
 
 
@@ -123,6 +130,12 @@ class MICPOptions:
             between consecutive samples (the paper's form).
         motor_square_sample0: ("pwl") bound the crank radius square at sample 0 only (the
             rotation is exact, so other samples add nothing); False: at every sample.
+        anchor_cuts: end-effector anchor cuts (:mod:`linkage_micp.blocks.anchor`, beyond the
+            paper): "fixed" (default) proves the target's best circle fit (well under a second)
+            and asks that error of every end effector hung from a fixed node, which removes the
+            relaxation's 3-node "mechanisms" that fit any curve; "all" also bounds an end
+            effector hung from the motor node (a 4-D search: instant when the target admits one,
+            20-40 s on the gallery's free-form curves); "none".
         topology: a :class:`linkage_micp.topology.Topology` to impose (motor first, end effector
             last, at most K nodes; nodes beyond it are unused), or None.
         kinds: partial topology, MICP node index -> "motor" | "fixed" | "movable" | "unused";
@@ -147,6 +160,7 @@ class MICPOptions:
     symmetry_breaking: bool = True
     per_sample_lengths: bool = True
     motor_square_sample0: bool = True
+    anchor_cuts: str = "fixed"
     topology: Topology | None = None
     kinds: Mapping[int, str] = field(default_factory=dict)
     parents: Mapping[int, tuple[int, int]] = field(default_factory=dict)
@@ -174,7 +188,8 @@ class MICPOptions:
             raise OptionsError(f"MICPOptions: option 'min_length' = {self.min_length} is longer than any "
                                f"rod in the box of half-width {self.box}; lower min_length or raise box")
         for name, allowed in (("sos", ("log", "native")), ("quadratic", ("conic", "outer")),
-                              ("length_relaxation", ("sector", "pwl"))):
+                              ("length_relaxation", ("sector", "pwl")),
+                              ("anchor_cuts", ANCHOR_CUTS)):
             if getattr(self, name) not in allowed:
                 raise OptionsError(f"MICPOptions: option {name!r} must be one of {allowed}, "
                                    f"got {getattr(self, name)!r}")
@@ -303,6 +318,20 @@ def _add_sector_lengths(m: pyo.ConcreteModel, options: MICPOptions) -> None:
     m.crank.squares.deactivate()
 
 
+def _add_anchor_cuts(m: pyo.ConcreteModel, options: MICPOptions) -> None:
+    """The anchor bounds of the target (:mod:`linkage_micp.anchor_bounds`, in
+    ``m.anchor_bounds``) as cuts on the objective's fit; nothing for ``anchor_cuts="none"``."""
+    if options.anchor_cuts == "none":
+        m.anchor_bounds = None
+        return
+    bounds = anchor_bounds(m.target_unit, box=options.box, min_length=options.min_length,
+                           abs_tol=ANCHOR_PRECISION * options.weight, crank_pin=options.anchor_cuts == "all")
+    m.anchor_bounds = bounds
+    m.anchor = EndEffectorAnchorCuts(fit=m.objective.fit, connection=m.connectivity.C, fixed=m.state.F,
+                                     node=options.max_nodes - 1, fixed_anchor=bounds.fixed.lower,
+                                     crank_pin=0.0 if bounds.crank_pin is None else bounds.crank_pin.lower)
+
+
 def _pin_topology(m: pyo.ConcreteModel, options: MICPOptions) -> None:
     """Fix ``U``, ``F`` and the parent binaries that a (partial) topology imposes."""
     state, conn = m.state, m.connectivity
@@ -348,6 +377,7 @@ def build_model(target: ArrayLike, options: MICPOptions | None = None) -> pyo.Co
     m.objective = TrajectoryObjective(positions=m.state.N, used=m.state.U, target=unit, node=K - 1,
                                       weight=options.weight, quadratic=options.quadratic,
                                       tangents=options.tangent_cuts, box=B)
+    _add_anchor_cuts(m, options)
     _pin_topology(m, options)
     m.handles = {name: m.component(name) for name in HANDLES if m.component(name) is not None}
     return m

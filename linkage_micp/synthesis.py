@@ -196,8 +196,8 @@ class SynthesisResult:
             f"{s['weight']:g} * nodes over every linkage of at most {s['max_nodes']} nodes whose "
             f"nodes stay in the box |x|, |y| <= {s['box']:g} (normalized), rods >= {s['min_length']:g}, "
             f"angles between {lo:.1f} and {hi:.1f} deg at every movable node at all {len(self.target)} samples "
-            f"(for rods in any direction), with {s['length_relaxation_text']}; a bound of the relaxation, "
-            f"so also of the exact problem over that class"
+            f"(for rods in any direction), with {s['length_relaxation_text']}{_anchor_text(s.get('anchor_bounds'))}; "
+            f"a bound of the relaxation, so also of the exact problem over that class"
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -459,8 +459,19 @@ def _wider(options, other):
                                sectors=max(options.sectors, other.sectors))
 
 
-def _record_options(run: _Run, options) -> None:
-    """The MICP's options and the class its bound is a bound of, in ``run.settings``."""
+def _anchor_text(bounds: Mapping[str, Any] | None) -> str:
+    """The anchor cuts' part of :attr:`SynthesisResult.bound_statement`."""
+    if bounds is None:
+        return ""
+    text = f", and sum_sq >= {bounds['fixed']['lower']:.4g} (the target's proven best circle fit) when the end effector hangs from a fixed node"
+    if bounds["crank_pin"] is not None:
+        text += f", >= {bounds['crank_pin']['lower']:.4g} when it hangs from the motor node"
+    return text
+
+
+def _record_options(run: _Run, options, model) -> None:
+    """The MICP's options, its anchor bounds and the class its bound is a bound of, in
+    ``run.settings``."""
     from .blocks.rod_length import inner_error, outer_error
     from .blocks.sectors import guaranteed_angle_range
 
@@ -476,7 +487,8 @@ def _record_options(run: _Run, options) -> None:
                         length_relaxation=options.length_relaxation, length_relaxation_text=lengths,
                         sector_guarantee_deg=(math.degrees(2 * math.pi / options.sectors + options.sector_epsilon),
                                               math.degrees(math.pi - 2 * math.pi / options.sectors)),
-                        answer_angle_range_deg=(math.degrees(lo), math.degrees(hi)))
+                        answer_angle_range_deg=(math.degrees(lo), math.degrees(hi)),
+                        anchor_bounds=None if model.anchor_bounds is None else model.anchor_bounds.to_dict())
 
 
 def _micp(run: _Run, overrides: Mapping[str, Any], cut_rounds: int, tolerance: float) -> None:
@@ -511,7 +523,7 @@ def _micp(run: _Run, overrides: Mapping[str, Any], cut_rounds: int, tolerance: f
                                            None if incumbent is None else incumbent.linkage)
     stats = model_statistics(model)
     run.timed("micp_build", time.perf_counter() - start)
-    _record_options(run, options)
+    _record_options(run, options, model)
     run.note("micp", f"model: {stats['binaries']} binaries, {stats['continuous']} continuous, "
                      f"{stats['constraints']} constraints; start {'mapped' if accepted_start else 'not mapped'}")
     last_round = cut_rounds + 1 + 2 * (wanted - 1)

@@ -73,7 +73,8 @@ def test_model_structure_and_statistics():
     target = four_bar_target(6)
     m = build_model(target, MICPOptions(max_nodes=4))
     assert set(m.handles) == {"state", "connectivity", "influence", "drive", "rods", "lengths",
-                              "crank", "crank_length", "orientation", "sectors", "objective"}
+                              "crank", "crank_length", "orientation", "sectors", "objective", "anchor"}
+    assert "anchor" not in build_model(target, MICPOptions(max_nodes=4, anchor_cuts="none")).handles
     assert m.target_unit.shape == (6, 2)
     assert np.allclose(m.normalization.to_user(m.target_unit), target)
     stats = model_statistics(m)
@@ -204,17 +205,24 @@ def test_four_bar_target_proven_optimal_with_pwl_lengths(solver, T, S):
 
 @pytest.mark.slow
 def test_too_few_pieces_prefer_a_three_node_mechanism_that_locks():
-    """The measured failure of S = 5 (HiGHS, about 9 s): the proven optimum of the MICP has 3
-    nodes, and under exact kinematics it does not follow the four-bar's curve."""
+    """The measured failure of S = 5 without the anchor cuts (HiGHS, about 9 s): the proven
+    optimum of the MICP has 3 nodes, and under exact kinematics it does not follow the four-bar's
+    curve. With the anchor cuts (the default) that 3-node 'mechanism' is gone: no end effector
+    hung from a fixed node fits a curve that is no circle, and the four-bar is proven at once."""
     solve = solve_or_skip("highs")
     target = four_bar_target(8)
-    m = build_model(target, MICPOptions(max_nodes=4, pieces=5, length_relaxation="pwl"))
-    assert set_start(m, compact_four_bar())
-    result = solve(m, "highs", time_limit=300, warmstart=True)
-    assert result.status == "optimal" and result.objective < 4 * m.micp_options.weight
-    linkage = extract_linkage(m)
-    exact = trajectory_error(linkage, target)
-    assert len(linkage.nodes) == 3 and not (exact.assembles and exact.rms_rel < 0.05)
+    for cuts in ("none", "fixed"):
+        m = build_model(target, MICPOptions(max_nodes=4, pieces=5, length_relaxation="pwl", anchor_cuts=cuts))
+        assert set_start(m, compact_four_bar())
+        result = solve(m, "highs", time_limit=300, warmstart=True)
+        assert result.status == "optimal"
+        linkage = extract_linkage(m)
+        exact = trajectory_error(linkage, target)
+        if cuts == "none":
+            assert result.objective < 4 * m.micp_options.weight
+            assert len(linkage.nodes) == 3 and not (exact.assembles and exact.rms_rel < 0.05)
+        else:
+            assert len(linkage.nodes) == 4 and exact.assembles and exact.rms_rel < 1e-6
 
 
 @pytest.mark.slow

@@ -14,9 +14,11 @@ Nemhauser 2011), :class:`SquareUpperPWL` (Eq. upper), :class:`SquareLowerBound`,
 (Eq. equidistant), :class:`MinLength` (Eq. miniLength), :class:`CrankRotation` (Eq. rotation),
 :class:`TrajectoryObjective` (Eq. MICP). Beyond the paper: :class:`RodLengthSectors`, a sector
 relaxation of constant rod length (``L cos(w/2) <= |D| <= L / cos(pi/P)`` at every sample), the
-default of :func:`linkage_micp.model.build_model`.
+default of :func:`linkage_micp.model.build_model`, and :class:`EndEffectorAnchorCuts`, the
+proven error bounds of an end effector hung from a fixed node or the motor node.
 """
 
+from .anchor import EndEffectorAnchorCuts
 from .connectivity import Connectivity
 from .distance import RodVectors
 from .equidistance import Equidistance
@@ -35,5 +37,5 @@ __all__ = [
     "SquareUpperPWL", "SquareLowerBound", "DEFAULT_TANGENTS",
     "SectorCone", "guaranteed_angle_range",
     "NodeState", "Connectivity", "InfluenceFlow", "MotorFlow", "RodVectors", "Equidistance",
-    "MinLength", "CrankRotation", "TrajectoryObjective", "RodLengthSectors",
+    "MinLength", "CrankRotation", "TrajectoryObjective", "RodLengthSectors", "EndEffectorAnchorCuts",
 ]
