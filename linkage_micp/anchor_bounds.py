@@ -167,7 +167,7 @@ def _crank_box_bounds(target: np.ndarray, box: float) -> BoxBounds:
         mid, half = (lo + hi) / 2, (hi - lo) / 2
         angle = mid[:, 3, None] + mid[:, 4, None] * steps[None]
         offset = mid[:, 2, None, None] * np.stack([np.cos(angle), np.sin(angle)], axis=-1)
-        rho = half[:, 2] + hi[:, 2] * 2.0 * np.sin(np.minimum(half[:, 3], np.pi / 2))
+        rho = half[:, 2] + hi[:, 2] * 2.0 * np.sin(np.minimum(half[:, 3], np.pi) / 2)
         near, far = _rectangle_distances(target[None] - offset, lo[:, None, :2], hi[:, None, :2])
         pin_lo, pin_hi = lo[:, None, :2] + offset - rho[:, None, None], hi[:, None, :2] + offset + rho[:, None, None]
         outside = ((pin_lo > box) | (pin_hi < -box)).any(axis=(1, 2))
@@ -179,12 +179,13 @@ def _crank_box_bounds(target: np.ndarray, box: float) -> BoxBounds:
 def _branch_and_bound(kind: str, bounds: BoxBounds, lows: np.ndarray, highs: np.ndarray,
                       scale: Callable[[np.ndarray, np.ndarray], np.ndarray],
                       evaluate: Callable[[np.ndarray], np.ndarray],
-                      polish: Callable[[np.ndarray], tuple[float, np.ndarray]],
+                      polish: Callable[[np.ndarray], float],
                       l_range: tuple[float, float], rel_tol: float, abs_tol: float,
                       max_boxes: int) -> AnchorBound:
     """Minimize over the initial boxes ``(n, p)`` of parameters (breadth first, vectorized).
     ``bounds`` gives each box's per-sample distance intervals, ``evaluate`` the attained error
-    at points (box centres), ``polish`` a local fit from a point. ``scale(lo, hi)``-weighted
+    at points (box centres), ``polish`` the attained error of a local fit from a point (both
+    upper bounds of the minimum, so they prune). ``scale(lo, hi)``-weighted
     half-widths pick the split axis (the widest in its effect on the distances)."""
     start = time.perf_counter()
     lows, highs = np.atleast_2d(lows).astype(float), np.atleast_2d(highs).astype(float)
@@ -195,7 +196,7 @@ def _branch_and_bound(kind: str, bounds: BoxBounds, lows: np.ndarray, highs: np.
         near, far = bounds(lows, highs)
         centres = (lows + highs) / 2
         values = evaluate(centres)
-        upper = min(upper, float(values.min()), *(polish(centres[k])[0] for k in np.argsort(values)[:_POLISH]))
+        upper = min(upper, float(values.min()), *(polish(centres[k]) for k in np.argsort(values)[:_POLISH]))
         threshold = upper / (1 + rel_tol) - abs_tol
         guess = np.clip(np.nan_to_num((near + far).mean(axis=1) / 2, posinf=l_range[1]), *l_range)
         lower_box = _fit_at(near, far, guess)           # >= the box's bound: below threshold, keep
@@ -246,11 +247,11 @@ def fixed_anchor_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: 
     def distances(points: np.ndarray) -> np.ndarray:
         return np.hypot(*(target[None] - points[:, None, :2]).transpose(2, 0, 1))
 
-    def polish(point: np.ndarray) -> tuple[float, np.ndarray]:
+    def polish(point: np.ndarray) -> float:
         fit = least_squares(lambda x: distances(x[None])[0] - np.clip(x[2], *l_range),
                             np.append(point, np.clip(distances(point[None])[0].mean(), *l_range)),
                             bounds=([-box, -box, l_range[0]], [box, box, l_range[1]]))
-        return float(_mean_fit(distances(fit.x[None, :2]), l_range)[0]), fit.x[:2]
+        return float(_mean_fit(distances(fit.x[None, :2]), l_range)[0])
 
     return _branch_and_bound("fixed", _circle_box_bounds(target), np.array([-box, -box]), np.array([box, box]),
                              lambda lo, hi: np.ones_like(lo), lambda p: _mean_fit(distances(p), l_range),
@@ -271,12 +272,12 @@ def crank_pin_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: flo
         pins = points[:, None, :2] + points[:, 2, None, None] * np.stack([np.cos(angle), np.sin(angle)], -1)
         return np.hypot(*(target[None] - pins).transpose(2, 0, 1))
 
-    def polish(point: np.ndarray) -> tuple[float, np.ndarray]:
+    def polish(point: np.ndarray) -> float:
         g = point[4]
         start = np.append(point[:4], np.clip(distances(point[None])[0].mean(), *l_range))
         fit = least_squares(lambda x: distances(np.append(x[:4], g)[None])[0] - x[4], start,
                             bounds=([-box, -box, min_length, -np.inf, l_range[0]], [box, box, r_max, np.inf, l_range[1]]))
-        return float(_mean_fit(distances(np.append(fit.x[:4], g)[None]), l_range)[0]), fit.x[:4]
+        return float(_mean_fit(distances(np.append(fit.x[:4], g)[None]), l_range)[0])
 
     def scale(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         ones = np.ones(len(lo))
