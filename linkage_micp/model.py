@@ -328,7 +328,7 @@ def _add_anchor_cuts(m: pyo.ConcreteModel, options: MICPOptions) -> None:
                            abs_tol=ANCHOR_PRECISION * options.weight, crank_pin=options.anchor_cuts == "all")
     m.anchor_bounds = bounds
     m.anchor = EndEffectorAnchorCuts(fit=m.objective.fit, connection=m.connectivity.C, fixed=m.state.F,
-                                     node=options.max_nodes - 1, fixed_anchor=bounds.fixed.lower,
+                                     used=m.state.U, node=options.max_nodes - 1, fixed_anchor=bounds.fixed.lower,
                                      crank_pin=0.0 if bounds.crank_pin is None else bounds.crank_pin.lower)
 
 

@@ -160,6 +160,28 @@ def test_cuts_bind_only_the_chosen_anchor():
     assert set(violated(m)) == {"anchor.fixed_parent[1]", "anchor.crank_pin_parent"}
 
 
+def test_count_cuts_bind_linkages_of_three_and_four_nodes():
+    m = pyo.ConcreteModel()
+    m.C = pyo.Var([(3, 0), (3, 1), (3, 2)], bounds=(0, 1), initialize=0)
+    m.F = pyo.Var(range(4), bounds=(0, 1), initialize=0)
+    m.U = pyo.Var(range(4), bounds=(0, 1), initialize=1)
+    m.fit = pyo.Var(bounds=(0, 10), initialize=0.0)
+    m.anchor = EndEffectorAnchorCuts(fit=m.fit, connection=m.C, fixed=m.F, used=m.U, node=3,
+                                     fixed_anchor=0.2, crank_pin=0.3)
+    assert violated(m) == ["anchor.count[4]"]     # 4 nodes: fit >= min(0.2 / 2, 0.3) = 0.1
+    m.fit.set_value(0.1)
+    assert not violated(m)
+    m.U[2].set_value(0)                           # 3 nodes: the circle bound, and 2 * 0.1 from count[4]
+    assert set(violated(m)) == {"anchor.count[3]", "anchor.count[4]"}
+    m.fit.set_value(0.2)
+    assert not violated(m)
+    m.U[2].set_value(0.5)                         # a fractional count pays in proportion
+    m.fit.set_value(0.12)                         # count[3]: 0.2 * 0.5, count[4]: 0.1 * 1.5
+    assert violated(m) == ["anchor.count[4]"]
+    m.fit.set_value(0.15)
+    assert not violated(m)
+
+
 def test_a_zero_bound_adds_no_constraint_and_a_bad_node_is_refused():
     m = cut_model(fixed_anchor=0.0, crank_pin=0.0)
     assert sum(1 for _ in m.component_data_objects(pyo.Constraint)) == 0

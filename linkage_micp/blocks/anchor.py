@@ -14,6 +14,20 @@ so the cuts remove no linkage: an exact linkage's squared error is at least the 
 class. They remove what the relaxation admits and no linkage can do: a 3-node "mechanism" that
 fits a curve which is not a circle (its rods shrink between samples).
 
+Small linkages have no choice of anchor. With 3 nodes the third node is fixed (a movable node needs
+two used parents below it) and the end effector hangs from it; with 4 nodes the end effector
+hangs from a fixed node or, if not, from the motor node (its parents are the motor and a movable
+node hung from the motor and the fixed node: a four-bar's coupler point). So, with ``n =
+sum_i U_i`` the number of used nodes (Eq. state), the cuts also hold in the count::
+
+    fit >= fixed_anchor * (4 - n)
+    fit >= min(fixed_anchor / 2, crank_pin) * (5 - n)       (when crank_pin > 0)
+
+which are the bound at ``n = 3`` (resp. ``n = 4``), at most the bound at 3 nodes for the second,
+and at most 0 for more nodes. Their strength is in the LP relaxation: a fractional node count
+between 3 and 4 already pays ``fixed_anchor * (4 - n)``, so with ``fixed_anchor > w`` the root
+bound is ``4 w``, where the connection cuts need the branching on ``C`` and ``F`` first.
+
 Binaries: none.
 """
 
@@ -35,6 +49,14 @@ def _fixed_rule(b, j):
     return b.fit >= b.config.fixed_anchor * (b.C[b.config.node, j] + b.F[j] - 1)
 
 
+def _count_rule(b, nodes):
+    """``fit >= bound * (nodes + 1 - n)``: the bound of every linkage of at most ``nodes``."""
+    bound = b.config.fixed_anchor if nodes == 3 else min(b.config.fixed_anchor / 2, b.config.crank_pin)
+    if bound == 0:
+        return Constraint.Skip
+    return b.fit >= bound * (nodes + 1 - sum(b.U[i] for i in b.U))
+
+
 def _crank_pin_rule(b):
     if b.config.crank_pin == 0:
         return Constraint.Skip
@@ -46,10 +68,12 @@ class EndEffectorAnchorCutsData(BlockData):
     """The anchor cuts of the module docstring.
 
     Usage: ``m.anchor = EndEffectorAnchorCuts(fit=m.objective.fit, connection=m.connectivity.C,
-    fixed=m.state.F, node=K-1, fixed_anchor=0.18, crank_pin=0.0)``. ``connection`` is indexed
-    ``(i, j)`` with ``j < i`` (:class:`~linkage_micp.blocks.connectivity.Connectivity`'s ``C``),
-    ``fixed`` by node. Components: ``fit`` (the error expression), ``C``, ``F`` (references),
-    constraints ``fixed_parent[j]`` and ``crank_pin_parent`` (absent for a bound of 0).
+    fixed=m.state.F, used=m.state.U, node=K-1, fixed_anchor=0.18, crank_pin=0.0)``.
+    ``connection`` is indexed ``(i, j)`` with ``j < i``
+    (:class:`~linkage_micp.blocks.connectivity.Connectivity`'s ``C``), ``fixed`` and ``used`` by
+    node (``used`` optional: without it, no count cuts). Components: ``fit`` (the error
+    expression), ``C``, ``F``, ``U`` (references), constraints ``fixed_parent[j]``,
+    ``crank_pin_parent`` and ``count[3]``, ``count[4]`` (each absent for a bound of 0).
     """
 
     CONFIG = ConfigDict()
@@ -59,7 +83,7 @@ class EndEffectorAnchorCutsData(BlockData):
     CONFIG.declare("crank_pin", ConfigValue(default=0.0, domain=NonNegativeFloat,
                                             description="error bound of an end effector hung from the motor node"))
 
-    def build(self, *args, fit, connection, fixed, **options) -> None:
+    def build(self, *args, fit, connection, fixed, used=None, **options) -> None:
         self.config = cfg = parse_options(self, self.CONFIG, options)
         self.C = Reference(connection)
         self.F = Reference(fixed)
@@ -69,3 +93,6 @@ class EndEffectorAnchorCutsData(BlockData):
         self.fit = Expression(expr=fit)
         self.fixed_parent = Constraint(range(1, cfg.node), rule=_fixed_rule)
         self.crank_pin_parent = Constraint(rule=_crank_pin_rule)
+        if used is not None:
+            self.U = Reference(used)
+            self.count = Constraint([3, 4], rule=_count_rule)
