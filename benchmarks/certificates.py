@@ -34,9 +34,10 @@ CERTIFY_TOLERANCE = 1e-6
 """Relative objective tolerance of a certificate (``synthesize``'s default ``tolerance``)."""
 
 
-def certify(name: str, points, K: int, S: int, budget: float, seed: int) -> dict:
-    """One synthesis and what it proves."""
-    r, wall = timed(synthesize, points, max_nodes=K, pieces=S, solver="highs", time_limit=budget, seed=seed)
+def certify(name: str, points, K: int, S: int, budget: float, seed: int, anchor_cuts: str = "fixed") -> dict:
+    """One synthesis and what it proves (``anchor_cuts``: ``MICPOptions.anchor_cuts``)."""
+    r, wall = timed(synthesize, points, max_nodes=K, pieces=S, solver="highs", time_limit=budget, seed=seed,
+                    micp_options={"anchor_cuts": anchor_cuts})
     rounds = micp_rounds(r)
     best = None if r.best is None else r.best.objective
     bound = r.bound
@@ -84,6 +85,8 @@ def main() -> None:
     ap.add_argument("--time", type=float, help="seconds per target (default 30 quick, 600 full)")
     ap.add_argument("--targets", nargs="+", help="gallery names (default: quick set or all)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--anchor-cuts", default="fixed", choices=("fixed", "all", "none"),
+                    help="MICPOptions.anchor_cuts (default fixed); other values name their own result files")
     ap.add_argument("--render", action="store_true",
                     help="no runs: rewrite the markdown of this variant from its JSON (after a change of the tables)")
     args = ap.parse_args()
@@ -91,13 +94,15 @@ def main() -> None:
     args.time = args.time or default_time
     args.command = command("certificates.py", sys.argv[1:])
     name = variant(args.quick, args.time, default_time, args.targets)
+    if args.anchor_cuts != "fixed":
+        name += f"_anchor_{args.anchor_cuts}"
     if args.render:
         render_results("certificates", name, args, markdown)
         return
     info = machine()
     rows = []
     for g in gallery(args.targets or (QUICK_TARGETS[:3] if args.quick else None)):
-        row = certify(g.name, g.points, g.K, g.S, args.time, args.seed)
+        row = certify(g.name, g.points, g.K, g.S, args.time, args.seed, args.anchor_cuts)
         print(f"{g.name:<18} {' / '.join(row['statuses']) or 'no MICP':<20} bound {fmt(row['bound'])} "
               f"gap {fmt(row['gap'])} certified {row['certified']} {row['wall']:.1f} s", flush=True)
         rows.append(row)

@@ -56,6 +56,9 @@ ABS_TOL = 1e-9
 within it is found."""
 CRANK_PIN_REL_TOL = 0.1
 """Relative precision of the crank-pin bound in :func:`anchor_bounds` (1e-3 costs 3-5x more)."""
+CRANK_PIN_SECONDS = 15.0
+"""Time cap of the crank-pin bound in :func:`anchor_bounds` (a model build must not eat a
+synthesis's time limit): at the cap the valid bound reached is kept, ``converged`` False."""
 _POLISH = 8
 """Polish this many of the best box centres of every level by local least squares."""
 
@@ -181,12 +184,13 @@ def _branch_and_bound(kind: str, bounds: BoxBounds, lows: np.ndarray, highs: np.
                       evaluate: Callable[[np.ndarray], np.ndarray],
                       polish: Callable[[np.ndarray], float],
                       l_range: tuple[float, float], rel_tol: float, abs_tol: float,
-                      max_boxes: int) -> AnchorBound:
+                      max_boxes: int, time_limit: float | None) -> AnchorBound:
     """Minimize over the initial boxes ``(n, p)`` of parameters (breadth first, vectorized).
     ``bounds`` gives each box's per-sample distance intervals, ``evaluate`` the attained error
     at points (box centres), ``polish`` the attained error of a local fit from a point (both
     upper bounds of the minimum, so they prune). ``scale(lo, hi)``-weighted
-    half-widths pick the split axis (the widest in its effect on the distances)."""
+    half-widths pick the split axis (the widest in its effect on the distances). Past
+    ``max_boxes`` or ``time_limit`` seconds the smallest bound of the open boxes is kept."""
     start = time.perf_counter()
     lows, highs = np.atleast_2d(lows).astype(float), np.atleast_2d(highs).astype(float)
     upper, boxes = math.inf, 0
@@ -206,7 +210,8 @@ def _branch_and_bound(kind: str, bounds: BoxBounds, lows: np.ndarray, highs: np.
         lows, highs, lower_box = lows[keep], highs[keep], lower_box[keep]
         if not len(lows):
             break
-        if boxes + 2 * len(lows) > max_boxes:
+        if boxes + 2 * len(lows) > max_boxes or (
+                time_limit is not None and time.perf_counter() - start > time_limit):
             open_floor = float(lower_box.min())
             break
         widths = (highs - lows) / 2 * scale(lows, highs)
@@ -255,13 +260,15 @@ def fixed_anchor_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: 
 
     return _branch_and_bound("fixed", _circle_box_bounds(target), np.array([-box, -box]), np.array([box, box]),
                              lambda lo, hi: np.ones_like(lo), lambda p: _mean_fit(distances(p), l_range),
-                             polish, l_range, rel_tol, abs_tol, max_boxes)
+                             polish, l_range, rel_tol, abs_tol, max_boxes, None)
 
 
 def crank_pin_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: float = 0.1,
-                    rel_tol: float = 1e-3, abs_tol: float = ABS_TOL, max_boxes: int = MAX_BOXES) -> AnchorBound:
+                    rel_tol: float = 1e-3, abs_tol: float = ABS_TOL, max_boxes: int = MAX_BOXES,
+                    time_limit: float | None = None) -> AnchorBound:
     """The bound of every end effector hung from the crank pin, either direction (module
-    docstring). The boxes are over ``(cx, cy, r, phi, g)``, one initial box per direction."""
+    docstring). The boxes are over ``(cx, cy, r, phi, g)``, one initial box per direction;
+    ``time_limit`` (seconds, None: none) caps the search like ``max_boxes``."""
     target, box, min_length = _check(target_unit, box, min_length)
     l_range = (min_length, 2 * math.sqrt(2) * box)
     steps = 2.0 * np.pi * np.arange(len(target)) / len(target)
@@ -287,7 +294,7 @@ def crank_pin_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: flo
     highs = np.array([[box, box, r_max, 2 * np.pi, g] for g in (1.0, -1.0)])
     return _branch_and_bound("crank_pin", _crank_box_bounds(target, box), lows, highs, scale,
                              lambda p: _mean_fit(distances(p), l_range), polish, l_range, rel_tol, abs_tol,
-                             max_boxes)
+                             max_boxes, time_limit)
 
 
 @functools.lru_cache(maxsize=32)
@@ -295,13 +302,14 @@ def _cached(target: tuple[tuple[float, float], ...], box: float, min_length: flo
             crank_pin: bool) -> AnchorBounds:
     options = dict(box=box, min_length=min_length, abs_tol=abs_tol)
     return AnchorBounds(fixed_anchor_bound(target, **options),
-                        crank_pin_bound(target, rel_tol=CRANK_PIN_REL_TOL, **options) if crank_pin else None)
+                        crank_pin_bound(target, rel_tol=CRANK_PIN_REL_TOL, time_limit=CRANK_PIN_SECONDS, **options)
+                        if crank_pin else None)
 
 
 def anchor_bounds(target_unit: ArrayLike, *, box: float = 1.5, min_length: float = 0.1,
                   abs_tol: float = ABS_TOL, crank_pin: bool = False) -> AnchorBounds:
     """The anchor bounds of a normalized target: ``fixed``, and ``crank_pin`` when asked
-    (``None`` otherwise). Cached: the MICP is built several times per synthesis. ``abs_tol``:
+    (``None`` otherwise; capped at :data:`CRANK_PIN_SECONDS`). Cached: the MICP is built several times per synthesis. ``abs_tol``:
     precision not worth paying for, e.g. a small fraction of the node weight ``w``."""
     target = tuple(tuple(float(v) for v in row) for row in np.asarray(target_unit, dtype=float))
     return _cached(target, float(box), float(min_length), float(abs_tol), bool(crank_pin))

@@ -135,7 +135,9 @@ class MICPOptions:
             and asks that error of every end effector hung from a fixed node, which removes the
             relaxation's 3-node "mechanisms" that fit any curve; "all" also bounds an end
             effector hung from the motor node (a 4-D search: instant when the target admits one,
-            6-40 s on the gallery's free-form curves at load 2 on 2 cores); "none".
+            6-40 s on the gallery's free-form curves in the default box at load 2 on 2 cores,
+            capped at ``anchor_bounds.CRANK_PIN_SECONDS``, keeping the weaker valid bound reached
+            at the cap); "none".
         topology: a :class:`linkage_micp.topology.Topology` to impose (motor first, end effector
             last, at most K nodes; nodes beyond it are unused), or None.
         kinds: partial topology, MICP node index -> "motor" | "fixed" | "movable" | "unused";

@@ -107,6 +107,15 @@ def test_crank_pin_bound_is_below_an_attained_crank_on_random_points():
         assert ((d - max(d.mean(), 0.1)) ** 2).sum() >= bound.lower
 
 
+def test_a_time_cap_keeps_a_valid_weaker_bound():
+    rng = np.random.default_rng(3)
+    target = rng.uniform(-0.5, 0.5, (7, 2))
+    full = crank_pin_bound(target, rel_tol=1.0, abs_tol=1e-6)
+    capped = crank_pin_bound(target, rel_tol=1.0, abs_tol=1e-6, time_limit=0.2)
+    assert not capped.converged and capped.seconds < 5.0
+    assert 0 <= capped.lower <= full.upper and capped.lower <= capped.upper
+
+
 def test_bad_targets_and_options_are_named():
     with pytest.raises(OptionsError, match="T >= 3"):
         fixed_anchor_bound(np.zeros((2, 2)))
