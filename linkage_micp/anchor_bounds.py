@@ -253,7 +253,7 @@ def fixed_anchor_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: 
         return np.hypot(*(target[None] - points[:, None, :2]).transpose(2, 0, 1))
 
     def polish(point: np.ndarray) -> float:
-        fit = least_squares(lambda x: distances(x[None])[0] - np.clip(x[2], *l_range),
+        fit = least_squares(lambda x: distances(x[None])[0] - x[2],
                             np.append(point, np.clip(distances(point[None])[0].mean(), *l_range)),
                             bounds=([-box, -box, l_range[0]], [box, box, l_range[1]]))
         return float(_mean_fit(distances(fit.x[None, :2]), l_range)[0])

@@ -469,11 +469,13 @@ def _anchor_text(bounds: Mapping[str, Any] | None) -> str:
     return text
 
 
-def _record_options(run: _Run, options, model) -> None:
+def _record_options(run: _Run, model) -> None:
     """The MICP's options, its anchor bounds and the class its bound is a bound of, in
     ``run.settings``."""
     from .blocks.rod_length import inner_error, outer_error
     from .blocks.sectors import guaranteed_angle_range
+
+    options = model.micp_options
 
     lo, hi = guaranteed_angle_range(options.sectors, options.sector_epsilon)
     if options.length_relaxation == "sector":
@@ -523,7 +525,7 @@ def _micp(run: _Run, overrides: Mapping[str, Any], cut_rounds: int, tolerance: f
                                            None if incumbent is None else incumbent.linkage)
     stats = model_statistics(model)
     run.timed("micp_build", time.perf_counter() - start)
-    _record_options(run, options, model)
+    _record_options(run, model)
     run.note("micp", f"model: {stats['binaries']} binaries, {stats['continuous']} continuous, "
                      f"{stats['constraints']} constraints; start {'mapped' if accepted_start else 'not mapped'}")
     last_round = cut_rounds + 1 + 2 * (wanted - 1)

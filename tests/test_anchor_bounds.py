@@ -137,14 +137,16 @@ def test_anchor_bounds_are_cached_and_the_crank_pin_is_optional():
 # -- the cuts ----------------------------------------------------------------------------------
 
 
-def cut_model(fixed_anchor: float, crank_pin: float) -> pyo.ConcreteModel:
-    """End effector 3 with candidate parents 0 (the motor), 1 and 2."""
+def cut_model(fixed_anchor: float, crank_pin: float, counted: bool = False) -> pyo.ConcreteModel:
+    """End effector 3 with candidate parents 0 (the motor), 1 and 2; all four nodes used (and
+    counted by the cuts when ``counted``), none fixed, ``fit`` 0."""
     m = pyo.ConcreteModel()
-    m.C = pyo.Var([(3, 0), (3, 1), (3, 2)], bounds=(0, 1))
-    m.F = pyo.Var(range(4), bounds=(0, 1))
-    m.fit = pyo.Var(bounds=(0, 10))
-    m.anchor = EndEffectorAnchorCuts(fit=m.fit, connection=m.C, fixed=m.F, node=3,
-                                     fixed_anchor=fixed_anchor, crank_pin=crank_pin)
+    m.C = pyo.Var([(3, 0), (3, 1), (3, 2)], bounds=(0, 1), initialize=0)
+    m.F = pyo.Var(range(4), bounds=(0, 1), initialize=0)
+    m.U = pyo.Var(range(4), bounds=(0, 1), initialize=1)
+    m.fit = pyo.Var(bounds=(0, 10), initialize=0.0)
+    m.anchor = EndEffectorAnchorCuts(fit=m.fit, connection=m.C, fixed=m.F, used=m.U if counted else None,
+                                     node=3, fixed_anchor=fixed_anchor, crank_pin=crank_pin)
     return m
 
 
@@ -154,8 +156,6 @@ def violated(m: pyo.ConcreteModel) -> list[str]:
 
 def test_cuts_bind_only_the_chosen_anchor():
     m = cut_model(fixed_anchor=0.2, crank_pin=0.05)
-    for v in (*m.C.values(), *m.F.values()):
-        v.set_value(0)
     m.fit.set_value(0.01)
     assert not violated(m)
     m.C[3, 1].set_value(1)                        # hung from node 1, movable: no bound
@@ -170,13 +170,7 @@ def test_cuts_bind_only_the_chosen_anchor():
 
 
 def test_count_cuts_bind_linkages_of_three_and_four_nodes():
-    m = pyo.ConcreteModel()
-    m.C = pyo.Var([(3, 0), (3, 1), (3, 2)], bounds=(0, 1), initialize=0)
-    m.F = pyo.Var(range(4), bounds=(0, 1), initialize=0)
-    m.U = pyo.Var(range(4), bounds=(0, 1), initialize=1)
-    m.fit = pyo.Var(bounds=(0, 10), initialize=0.0)
-    m.anchor = EndEffectorAnchorCuts(fit=m.fit, connection=m.C, fixed=m.F, used=m.U, node=3,
-                                     fixed_anchor=0.2, crank_pin=0.3)
+    m = cut_model(fixed_anchor=0.2, crank_pin=0.3, counted=True)
     assert violated(m) == ["anchor.count[4]"]     # 4 nodes: fit >= min(0.2 / 2, 0.3) = 0.1
     m.fit.set_value(0.1)
     assert not violated(m)
