@@ -219,6 +219,10 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
                         help="exactly N nodes, or between LO and HI (either may be left out)")
     parser.add_argument("--rods", type=_count, metavar="N|LO:HI",
                         help="exactly N rods (crank + 2 per movable node), or between LO and HI")
+    parser.add_argument("--samples", type=_positive_int, metavar="T",
+                        help="target rows the fits and the MICP use: every k-th row, so T must divide the row "
+                             "count (default: all rows up to 24, else the largest divisor of the row count up to 24); "
+                             "verification scores every row")
     parser.add_argument("--solutions", type=_positive_int, default=1, metavar="K",
                         help="up to K verified linkages of distinct topologies, written to DIR/1, DIR/2, ...")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
@@ -297,7 +301,7 @@ def _synth(args: argparse.Namespace) -> int:
         result = synthesize(target, max_nodes=args.max_nodes, pieces=args.pieces, solver=args.solver,
                             time_limit=args.time_limit, min_transmission_angle=math.radians(args.min_angle),
                             seed=args.seed, micp=not args.no_micp, constraints=_design_constraints(args),
-                            solutions=args.solutions, progress=progress)
+                            solutions=args.solutions, samples=args.samples, progress=progress)
     finally:
         progress.close()
     written = result.save(args.out)

@@ -13,6 +13,7 @@ __all__ = [
     "OptionsError",
     "SolverUnavailableError",
     "SolverError",
+    "BudgetExceeded",
 ]
 
 
@@ -38,3 +39,8 @@ class SolverUnavailableError(LinkageMicpError, RuntimeError):
 
 class SolverError(LinkageMicpError, RuntimeError):
     """A solver crashed or returned a status the library cannot interpret."""
+
+
+class BudgetExceeded(LinkageMicpError, TimeoutError):
+    """A stage could not finish within the wall-clock time it was given (e.g. building a MICP
+    too large for the time left); the message names the stage and the time it had."""

@@ -44,6 +44,7 @@ Every option of :class:`MICPOptions` is a switch for ablation studies.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
@@ -63,7 +64,7 @@ from linkage_micp.blocks.objective import TrajectoryObjective
 from linkage_micp.blocks.rotation import CrankRotation
 from linkage_micp.blocks.sectors import SectorCone, guaranteed_angle_range
 from linkage_micp.blocks.state import NodeState
-from linkage_micp.errors import OptionsError
+from linkage_micp.errors import BudgetExceeded, OptionsError
 from linkage_micp.target import normalize
 from linkage_micp.topology import Topology
 
@@ -272,10 +273,19 @@ def _check_target(target: ArrayLike, options: MICPOptions) -> np.ndarray:
     return array
 
 
+def _on_time(m: pyo.ConcreteModel, stage: str) -> None:
+    """Raise BudgetExceeded when the build's deadline (``m.build_deadline``) has passed."""
+    if m.build_deadline is not None and time.perf_counter() > m.build_deadline:
+        K, T = m.micp_options.max_nodes, len(m.target_unit)
+        raise BudgetExceeded(f"build_model: the MICP at (K, T) = ({K}, {T}) was not built in the time given "
+                             f"(stopped at {stage}); give more time, or fewer nodes or samples")
+
+
 def _sector_rule(b, i, d):
     """Eq. sectorFinal for node ``i`` at sample ``d``: cones on ``u = -D[i,0]``, ``v = -D[i,1]``
     (the rods ``P1 - N``, ``P2 - N``), orientation binary shared across samples."""
     m = b.model()
+    _on_time(m, f"sectors of node {i}, sample {d}")
     D, options = m.rods.D, m.micp_options
     b.cone = SectorCone(u=(-D[i, 0, d, 0], -D[i, 0, d, 1]), v=(-D[i, 1, d, 0], -D[i, 1, d, 1]),
                         orientation=m.orientation[i], sectors=options.sectors,
@@ -287,6 +297,7 @@ def _rod_length_rule(b, i, s):
     Eq. sectorFinal) refines the sector choice of ``sectors[i, d]`` when ``M_L`` is a multiple
     of ``M``."""
     m = b.model()
+    _on_time(m, f"length of rod ({i}, {s})")
     D, options = m.rods.D, m.micp_options
     samples = m.rods.samples
     shared = None
@@ -348,15 +359,20 @@ def _pin_topology(m: pyo.ConcreteModel, options: MICPOptions) -> None:
                 conn.P[i, s, j].fix(1 if j == pair[s] else 0)
 
 
-def build_model(target: ArrayLike, options: MICPOptions | None = None) -> pyo.ConcreteModel:
+def build_model(target: ArrayLike, options: MICPOptions | None = None, *,
+                deadline: float | None = None) -> pyo.ConcreteModel:
     """The MICP of Eq. MICP for a target curve ``(T, 2)`` in user units (see the module docstring).
 
-    Raises :class:`~linkage_micp.errors.OptionsError` for impossible options or targets.
+    ``deadline``: a ``time.perf_counter()`` instant; the build checks it after every block and
+    inside the per-sample blocks, and raises :class:`~linkage_micp.errors.BudgetExceeded` once
+    it has passed (a large K and T can take minutes to build). Raises
+    :class:`~linkage_micp.errors.OptionsError` for impossible options or targets.
     """
     options = MICPOptions() if options is None else options
     unit, norm = normalize(_check_target(target, options))
     K, T, B, S = options.max_nodes, len(unit), float(options.box), options.pieces
     m = pyo.ConcreteModel(name="linkage_micp")
+    m.build_deadline = deadline
     m.normalization = norm
     m.micp_options = options
     m.target_unit = unit
@@ -370,16 +386,20 @@ def build_model(target: ArrayLike, options: MICPOptions | None = None) -> pyo.Co
                         fixed=m.state.F, box=B)
     m.crank = CrankRotation(positions=m.state.N, node=0, box=B, breakpoints=S, sos=options.sos,
                             all_samples=not options.motor_square_sample0)
+    _on_time(m, "rod vectors and crank")
     m.orientation = pyo.Var(range(2, K), within=pyo.Binary, initialize=1)
     m.sectors = pyo.Block(range(2, K), range(T), rule=_sector_rule)
     if options.length_relaxation == "pwl":
         _add_pwl_lengths(m, options)
     else:
         _add_sector_lengths(m, options)
+    _on_time(m, "sectors and rod lengths")
     m.objective = TrajectoryObjective(positions=m.state.N, used=m.state.U, target=unit, node=K - 1,
                                       weight=options.weight, quadratic=options.quadratic,
                                       tangents=options.tangent_cuts, box=B)
+    _on_time(m, "objective")
     _add_anchor_cuts(m, options)
+    _on_time(m, "anchor cuts")
     _pin_topology(m, options)
     m.handles = {name: m.component(name) for name in HANDLES if m.component(name) is not None}
     return m

@@ -36,10 +36,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import LinkageMicpError, OptionsError
-from .kinematics import simulate
+from .errors import BudgetExceeded, LinkageMicpError, OptionsError
+from .kinematics import simulate, trajectory_error
 from .linkage import Linkage
-from .target import Normalization, check_target, normalize
+from .target import Normalization, check_target, normalize, timed_samples
 from .verify import DEFAULT_MIN_TRANSMISSION_ANGLE, Verification, verify
 
 if TYPE_CHECKING:
@@ -58,6 +58,10 @@ the dense cycle (between samples) still clears the minimum."""
 
 RESERVE = 4.0
 """Seconds kept back from the MICP for extracting, refining and verifying its answer."""
+
+MICP_LEAST = 3.0
+"""Fewest seconds of branch-and-bound worth building the MICP for; with less left after the
+incumbent stage the MICP is skipped and the report says so."""
 
 MAX_SECTORS = 64
 """Most SO(2) sector pairs M the pipeline gives the MICP: its class then holds linkages with
@@ -133,6 +137,19 @@ class SynthesisResult:
     stage_times: dict[str, float]
     log: list[str] = field(default_factory=list)
     conflict_set: tuple[tuple[DesignConstraint, ...], bool] | None = None
+    sample_stride: int = 1
+
+    @property
+    def samples(self) -> np.ndarray:
+        """The target rows the fits and the MICP used: every ``sample_stride``-th row of
+        :attr:`target` (all rows are kept in :attr:`target`, and verification scores them all)."""
+        return self.target[:: self.sample_stride]
+
+    @property
+    def micp_skipped(self) -> str | None:
+        """Why the MICP was not solved although it was asked for (no time left, a build that
+        did not fit in the budget), or None."""
+        return self.settings.get("micp_skipped")
 
     @property
     def ok(self) -> bool:
@@ -195,7 +212,7 @@ class SynthesisResult:
             f"lower bound on sum_sq (normalized units: target box centred, larger side 1) + "
             f"{s['weight']:g} * nodes over every linkage of at most {s['max_nodes']} nodes whose "
             f"nodes stay in the box |x|, |y| <= {s['box']:g} (normalized), rods >= {s['min_length']:g}, "
-            f"angles between {lo:.1f} and {hi:.1f} deg at every movable node at all {len(self.target)} samples "
+            f"angles between {lo:.1f} and {hi:.1f} deg at every movable node at all {len(self.samples)} samples "
             f"(for rods in any direction), with {s['length_relaxation_text']}{_anchor_text(s.get('anchor_bounds'))}; "
             f"a bound of the relaxation, so also of the exact problem over that class"
         )
@@ -216,6 +233,8 @@ class SynthesisResult:
             "micp_rounds": [r.to_dict() for r in self.rounds],
             "candidates": [c.to_dict() for c in self.candidates],
             "normalization": {"scale": self.normalization.scale, "offset": list(self.normalization.offset)},
+            "target": {"rows": len(self.target), "samples": len(self.samples), "sample_stride": self.sample_stride,
+                       "points": self.target.tolist()},
             "solutions": [{"rank": rank, **c.to_dict(), "topology": _topology_text(c.linkage)}
                           for rank, c in enumerate(self.solutions, 1)],
             "infeasible": self.infeasible,
@@ -243,6 +262,11 @@ class SynthesisResult:
             lines += [f"  #{rank} {c.nodes} nodes, rms_rel {c.verification.error.rms_rel:.3e}, objective "
                       f"{c.objective:.4g} ({c.source}): {_topology_text(c.linkage)}"
                       for rank, c in enumerate(self.solutions, 1)]
+        if self.micp_skipped:
+            lines.append(f"MICP skipped: {self.micp_skipped}")
+        if self.sample_stride > 1:
+            lines.append(f"target: {len(self.target)} rows, every {self.sample_stride}th used as the "
+                         f"{len(self.samples)} samples of the fits and the MICP; verified against all rows")
         if self.rounds:
             r = self.rounds[-1]
             lines.append(f"MICP: {len(self.rounds)} round(s), last status {r.status}; bound {self.bound}, "
@@ -299,11 +323,12 @@ def _topology_text(linkage: Linkage) -> str:
 class _Run:
     """State of one :func:`synthesize` call: clock, log, candidates."""
 
-    def __init__(self, target: np.ndarray, settings: dict[str, Any], time_limit: float,
+    def __init__(self, target: np.ndarray, stride: int, settings: dict[str, Any], time_limit: float,
                  progress: Progress | None, log: bool, constraints: Sequence[DesignConstraint]) -> None:
-        self.target = target
+        self.full = target
+        self.target = target[::stride]
         self.constraints = tuple(constraints)
-        self.unit, self.norm = normalize(target)
+        self.unit, self.norm = normalize(self.target)
         self.settings = settings
         self.started = time.perf_counter()
         self.deadline = self.started + time_limit
@@ -348,10 +373,12 @@ class _Run:
     def consider(self, source: str, linkage: Linkage) -> CandidateReport:
         """Verify ``linkage`` (user units) and record it."""
         start = time.perf_counter()
-        verdict = verify(linkage, self.target, min_transmission_angle=self.settings["min_transmission_angle"],
+        verdict = verify(linkage, self.full, min_transmission_angle=self.settings["min_transmission_angle"],
                          constraints=self.constraints)
+        # The objective is the MICP's, over the samples it uses; verification scores every row.
+        sampled = verdict.error if self.full is self.target else trajectory_error(linkage, self.target)
         self.timed("verify", time.perf_counter() - start)
-        report = CandidateReport(source, linkage, verdict, self.objective(linkage, verdict.error.sum_sq))
+        report = CandidateReport(source, linkage, verdict, self.objective(linkage, sampled.sum_sq))
         self.candidates.append(report)
         state = "valid" if verdict.valid else "rejected (" + "; ".join(verdict.reasons) + ")"
         self.note("verify", f"{source}: {len(linkage.nodes)} nodes, rms_rel {verdict.error.rms_rel:.3e}, {state}")
@@ -431,7 +458,7 @@ def _started_model(run: _Run, options, constraints: Sequence[DesignConstraint],
     returns ``(model, the start is a feasible point)``."""
     from .model import build_model
 
-    model = build_model(run.target, options)
+    model = build_model(run.target, options, deadline=run.deadline - RESERVE)
     return model, _write_start(model, constraints, start)
 
 
@@ -513,6 +540,9 @@ def _micp(run: _Run, overrides: Mapping[str, Any], cut_rounds: int, tolerance: f
     s = run.settings
     wanted = s["solutions"]
     incumbent = run.best()
+    if run.remaining() < RESERVE + MICP_LEAST:
+        _skip_micp(run, f"{max(0.0, run.remaining()):.1f} s of the time limit left after the incumbent stage")
+        return
     start = time.perf_counter()
     # Without a verified incumbent the box is still sized to hold the best assembling candidate,
     # so that candidates refined under fewer constraints can start the deletion filter's solves.
@@ -521,8 +551,13 @@ def _micp(run: _Run, overrides: Mapping[str, Any], cut_rounds: int, tolerance: f
     options = _micp_options(run, None if sizing is None else sizing.linkage, overrides)
     for alternative in _distinct_valid(run.candidates)[1:wanted]:   # their starts must fit too
         options = _wider(options, _micp_options(run, alternative.linkage, overrides))
-    model, accepted_start = _started_model(run, options, run.constraints,
-                                           None if incumbent is None else incumbent.linkage)
+    try:
+        model, accepted_start = _started_model(run, options, run.constraints,
+                                               None if incumbent is None else incumbent.linkage)
+    except BudgetExceeded as err:
+        run.timed("micp_build", time.perf_counter() - start)
+        _skip_micp(run, str(err))
+        return
     stats = model_statistics(model)
     run.timed("micp_build", time.perf_counter() - start)
     _record_options(run, model)
@@ -583,6 +618,12 @@ def _micp(run: _Run, overrides: Mapping[str, Any], cut_rounds: int, tolerance: f
         run.note("micp", f"round {number}: {why}; topology cut, solving again")
 
 
+def _skip_micp(run: _Run, why: str) -> None:
+    """Record that the MICP was not solved, and why (in the log and ``settings["micp_skipped"]``)."""
+    run.settings["micp_skipped"] = why
+    run.note("micp", f"skipped: {why}")
+
+
 def _explain_infeasibility(run: _Run, options) -> None:
     """Which design constraints conflict: a deletion filter (Chinneck, *Feasibility and
     Infeasibility in Optimization*, 2008) over the constraints of an infeasible MICP.
@@ -608,10 +649,13 @@ def _explain_infeasibility(run: _Run, options) -> None:
         starts = [_refine(run, linkage, trial) for linkage in candidates] + candidates
         start = next((linkage for linkage in starts if not check(linkage, trial)), None)
         wide = options if start is None else _wider(options, _micp_options(run, start, {}))
-        model, feasible = _started_model(run, wide, trial, start)
+        try:
+            model, feasible = _started_model(run, wide, trial, start)
+        except BudgetExceeded:
+            model, feasible = None, False
         budget = min(INFEASIBILITY_TEST, (run.remaining() - RESERVE) / (1.1 * (len(run.constraints) - position)) - 5.0)
-        status = "feasible (a refined candidate)" if feasible else "no time left" if budget < 1.0 else \
-            solve(model, solver=run.settings["solver"], time_limit=budget, mip_gap=1.0).status
+        status = "feasible (a refined candidate)" if feasible else "no time left" if budget < 1.0 or model is None \
+            else solve(model, solver=run.settings["solver"], time_limit=budget, mip_gap=1.0).status
         run.note("micp", f"deletion filter: without {constraint!r}: {status}")
         if status == "infeasible":
             kept = trial
@@ -702,6 +746,7 @@ def synthesize(
     micp_options: Mapping[str, Any] | None = None,
     constraints: Sequence[DesignConstraint] = (),
     solutions: int = 1,
+    samples: int | None = None,
     progress: Progress | None = None,
     log: bool = False,
 ) -> SynthesisResult:
@@ -721,12 +766,17 @@ def synthesize(
     dense cycle. ``solutions = k`` asks for up to ``k`` verified linkages of distinct topologies
     (isomorphic ones counted once), found by the incumbent engine and by MICP rounds with no-good
     cuts on the topologies already returned (:attr:`SynthesisResult.solutions`). ``progress(stage,
-    info)`` is called at every step.
+    info)`` is called at every step. ``samples``: how many of a timed target's rows the fits and
+    the MICP use (every ``k``-th row, so it must divide the row count; default: all rows up to
+    :data:`~linkage_micp.target.MAX_SAMPLES`, else the largest divisor of the row count not above
+    it; :func:`~linkage_micp.target.timed_samples`). Verification scores every row, and
+    :attr:`SynthesisResult.target` keeps them all.
     """
     from .model import MICPOptions
     from .solve import SOLVERS
 
     points = check_target(target)
+    stride = timed_samples(points, samples)[1]
     weight = MICPOptions().weight if weight is None else weight
     if int(max_nodes) != max_nodes or max_nodes < 3:
         raise OptionsError(f"max_nodes must be an integer >= 3 (motor, fixed pivot, end effector), got {max_nodes!r}")
@@ -743,9 +793,10 @@ def synthesize(
     settings: dict[str, Any] = dict(max_nodes=int(max_nodes), pieces=int(pieces), solver=solver,
                                     time_limit=float(time_limit), min_transmission_angle=min_transmission_angle,
                                     min_transmission_angle_deg=math.degrees(min_transmission_angle),
-                                    seed=seed, weight=weight, mip_gap=mip_gap, micp=micp, T=len(points))
+                                    seed=seed, weight=weight, mip_gap=mip_gap, micp=micp, T=len(points) // stride,
+                                    target_rows=len(points), sample_stride=stride)
     settings.update(constraints=[repr(c) for c in constraints], solutions=solutions)
-    run = _Run(points, settings, float(time_limit), progress, log, constraints)
+    run = _Run(points, stride, settings, float(time_limit), progress, log, constraints)
     budget = incumbent_time if incumbent_time is not None else time_limit / (2.0 if micp else 1.0)
     _incumbents(run, max(0.5, min(budget, run.remaining() - 1.0)), seed)
     if micp:
@@ -754,7 +805,7 @@ def synthesize(
     run.note("done", "verified linkage found" if best else "no verified linkage")
     return SynthesisResult(points, run.norm, None if best is None else best.linkage,
                            None if best is None else best.verification, run.candidates, run.rounds,
-                           settings, run.times, run.lines, run.conflict)
+                           settings, run.times, run.lines, run.conflict, stride)
 
 
 def _check_solver(solver: str) -> None:

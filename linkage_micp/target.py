@@ -24,18 +24,25 @@ from .linkage import Linkage
 
 __all__ = [
     "MIN_ROWS",
+    "MAX_SAMPLES",
     "HEADER",
     "check_target",
     "read_target",
     "load_target",
     "save_target",
     "resample_arc_length",
+    "timed_samples",
     "Normalization",
     "normalize",
 ]
 
 MIN_ROWS = 4
 """Fewest samples of a target curve."""
+
+MAX_SAMPLES = 24
+"""Most samples the fits and the MICP use by default: a timed target with more rows is reduced
+to every k-th row (:func:`timed_samples`). The MICP grows with K * T (at (K, T) = (6, 20) it has
+thousands of binaries) and the fits gain little from more samples than the curve has features."""
 
 HEADER = ("x", "y")
 
@@ -144,6 +151,45 @@ def resample_arc_length(points: ArrayLike, T: int, closed: bool = True) -> np.nd
     total = cumulative[-1]
     s = total * np.arange(T) / (T if closed else T - 1)
     return np.stack([np.interp(s, cumulative, vertices[:, k]) for k in range(2)], axis=1)
+
+
+def _divisors(n: int, low: int, high: int) -> list[int]:
+    """The divisors of ``n`` in ``[low, high]``, ascending."""
+    return [d for d in range(low, min(n, high) + 1) if n % d == 0]
+
+
+def timed_samples(points: ArrayLike, samples: int | None = None, *, most: int = MAX_SAMPLES) -> tuple[np.ndarray, int]:
+    """The rows of a timed target that the fits and the MICP use, and their stride ``k``.
+
+    Row ``d`` of a timed target is reached at crank angle ``2*pi*d/N``; keeping every ``k``-th
+    row keeps every kept row at its angle (row ``k*j`` of ``N`` is sample ``j`` of ``T = N/k``),
+    so ``T`` must divide ``N``. ``samples``: the ``T`` to use (``None``: all ``N`` rows when
+    ``N <= most``, else the largest divisor of ``N`` not above ``most``). Raises
+    :class:`~linkage_micp.errors.OptionsError` naming the possible ``T`` when none fits.
+    """
+    array = check_target(points)
+    n = len(array)
+    if samples is None:
+        if n <= most:
+            return array, 1
+        fitting = _divisors(n, MIN_ROWS, most)
+        if not fitting:
+            raise OptionsError(
+                f"the target has {n} rows, more than the {most} samples used by default, and no T from "
+                f"{MIN_ROWS} to {most} divides {n} (rows must stay at their crank angles 2*pi*d/{n}); pass "
+                f"samples=T (--samples T) for a divisor T of {n} ({_divisors(n, MIN_ROWS, n)[:8]}), or "
+                f"resample the curve to a multiple of a small T"
+            )
+        samples = fitting[-1]
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or not MIN_ROWS <= samples <= n \
+            or n % samples:
+        possible = _divisors(n, MIN_ROWS, n)
+        raise OptionsError(
+            f"samples = {samples!r} does not divide the target's {n} rows into evenly timed samples; "
+            f"possible values: {possible[:12]}{' ...' if len(possible) > 12 else ''}"
+        )
+    stride = n // int(samples)
+    return array[::stride], stride
 
 
 @dataclass(frozen=True)

@@ -262,3 +262,14 @@ def test_log_and_native_encodings_prove_the_same_optimum_with_scip_on_a_fixed_to
         optimum[sos] = result.objective
     # equal to SCIP's absolute tolerances (objective ~4e-4: native stops at the start's 4e-4)
     assert optimum["native"] == pytest.approx(optimum["log"], abs=2e-7)
+
+
+def test_a_build_past_its_deadline_stops_with_a_budget_error():
+    import time
+
+    from linkage_micp.errors import BudgetExceeded
+
+    target = four_bar_target(8)
+    with pytest.raises(BudgetExceeded, match=r"\(K, T\) = \(4, 8\).*give more time"):
+        build_model(target, MICPOptions(max_nodes=4), deadline=time.perf_counter())
+    assert build_model(target, MICPOptions(max_nodes=4), deadline=time.perf_counter() + 600).handles

@@ -204,3 +204,20 @@ def test_sized_micp_options_make_the_start_a_feasible_point(target):
     assert options.sos == "native" and options.pieces == 5 and options.sectors >= 8
     assert set_start(build_model(target, options), four_bar())
     assert size_micp_options(norm, None, max_nodes=4, box=9.0).box == 9.0
+
+
+def test_a_long_timed_target_is_fitted_on_every_kth_row_and_verified_on_all(tmp_path):
+    long = simulate(four_bar(), 240).end_effector_path * 40.0 + np.array([500.0, -200.0])
+    result = synthesize(long, max_nodes=4, micp=False, time_limit=60)
+    assert result.sample_stride == 10 and len(result.samples) == 24 and len(result.target) == 240
+    assert result.ok and len(result.verification.error.errors) == 240          # scored on every row
+    assert result.verification.error.rms_rel < 1e-6
+    report = json.loads((result.save(tmp_path)["report"]).read_text())
+    assert report["target"]["rows"] == 240 and report["target"]["samples"] == 24
+    assert len(report["target"]["points"]) == 240 and report["settings"]["T"] == 24
+
+
+def test_a_micp_without_time_left_is_skipped_and_says_so(target):
+    result = synthesize(target, max_nodes=4, time_limit=2.0, incumbent_time=1.5)
+    assert result.rounds == [] and "left after the incumbent stage" in result.micp_skipped
+    assert "MICP skipped" in result.summary() and result.to_dict()["settings"]["micp_skipped"]

@@ -19,6 +19,7 @@ from linkage_micp.target import (
     read_target,
     resample_arc_length,
     save_target,
+    timed_samples,
 )
 
 SQUARE = "x,y\n0,0\n1,0\n1,1\n0,1\n"
@@ -207,3 +208,28 @@ def test_normalization_rejects_a_bad_scale():
         Normalization(0.0, (0.0, 0.0))
     with pytest.raises(OptionsError, match="offset"):
         Normalization(1.0, (0.0, float("nan")))
+
+
+def test_timed_samples_keep_short_targets_and_every_kth_row_of_long_ones():
+    curve = simulate(_four_bar(), 120).end_effector_path
+    same, stride = timed_samples(curve[:12])
+    assert stride == 1 and same.shape == (12, 2)
+    reduced, stride = timed_samples(curve)          # 120 rows: largest divisor <= MAX_SAMPLES is 24
+    assert stride == 5 and len(reduced) == 24
+    np.testing.assert_array_equal(reduced, curve[::5])
+    # each kept row is where the 24-sample crank reaches it: row 5j of 120 is at 2*pi*j/24
+    np.testing.assert_allclose(reduced, simulate(_four_bar(), 24).end_effector_path, atol=1e-12)
+    assert timed_samples(curve, 10)[1] == 12
+
+
+@pytest.mark.parametrize("rows, samples, words", [
+    (120, 7, "possible values: [4, 5, 6, 8, 10, 12"),
+    (101, None, "no T from 4 to 24 divides 101"),
+    (120, 3, "possible values"),
+    (120, 240, "possible values"),
+])
+def test_timed_samples_name_the_possible_sample_counts(rows, samples, words):
+    curve = np.column_stack([np.cos(np.arange(rows)), np.sin(np.arange(rows) * 0.7)])
+    with pytest.raises(OptionsError) as err:
+        timed_samples(curve, samples)
+    assert words in str(err.value)
