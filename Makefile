@@ -1,15 +1,20 @@
 # Two commands do all set-up on a fresh machine with Python 3.11 and make:
 #   make demo   -- a demo synthesis, writes demo-out/
 #   make test   -- the test suite
+# Both install the locked versions of constraints.txt (the versions the suite was last run
+# with). `make test-latest` runs the suite against the newest releases instead, in .venv-latest;
+# `make lock` rewrites constraints.txt from a fresh resolution.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
+LOCK := constraints.txt
+EXTRAS := dev
 
-.PHONY: demo test clean
+.PHONY: demo test test-latest lock clean
 
-$(BIN)/.installed: pyproject.toml
+$(BIN)/.installed: pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -c $(LOCK) -e '.[$(EXTRAS)]'
 	touch $@
 
 demo: $(BIN)/.installed
@@ -18,5 +23,18 @@ demo: $(BIN)/.installed
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest -q
 
+test-latest:
+	$(PYTHON) -m venv .venv-latest
+	.venv-latest/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[$(EXTRAS)]'
+	.venv-latest/bin/python -m pip freeze --exclude-editable > .venv-latest/versions.txt
+	.venv-latest/bin/python -m pytest -q
+
+lock:
+	rm -rf .venv-lock
+	$(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/python -m pip install --quiet -e '.[$(EXTRAS)]'
+	.venv-lock/bin/python -m pip freeze --exclude-editable > $(LOCK)
+	rm -rf .venv-lock
+
 clean:
-	rm -rf $(VENV) demo-out .pytest_cache
+	rm -rf $(VENV) .venv-latest .venv-lock demo-out .pytest_cache
