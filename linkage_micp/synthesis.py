@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike
 from .errors import BudgetExceeded, LinkageMicpError, OptionsError
 from .kinematics import simulate, trajectory_error
 from .linkage import Linkage
-from .target import Normalization, check_target, normalize, timed_samples
+from .target import Normalization, check_target, exact_tolerance, normalize, timed_samples
 from .verify import DEFAULT_MIN_TRANSMISSION_ANGLE, Verification, verify
 
 if TYPE_CHECKING:
@@ -405,7 +405,7 @@ def _incumbents(run: _Run, budget: float, seed: int) -> None:
     start = time.perf_counter()
     found = find_incumbents(run.unit, run.settings["max_nodes"], time_budget=budget, seed=seed,
                             refine=_refiner(run, run.constraints), admit=functools.partial(admits, run.constraints),
-                            exact_needed=run.settings["solutions"])
+                            exact_needed=run.settings["solutions"], tolerance=run.settings["exact_rms_rel"])
     run.timed("incumbent", time.perf_counter() - start)
     run.note("incumbent", f"{len(found)} topologies fitted in {time.perf_counter() - start:.1f}s")
     alternatives = run.settings["solutions"] > 1
@@ -747,6 +747,7 @@ def synthesize(
     constraints: Sequence[DesignConstraint] = (),
     solutions: int = 1,
     samples: int | None = None,
+    exact_rms_rel: float | None = None,
     progress: Progress | None = None,
     log: bool = False,
 ) -> SynthesisResult:
@@ -770,13 +771,19 @@ def synthesize(
     the MICP use (every ``k``-th row, so it must divide the row count; default: all rows up to
     :data:`~linkage_micp.target.MAX_SAMPLES`, else the largest divisor of the row count not above
     it; :func:`~linkage_micp.target.timed_samples`). Verification scores every row, and
-    :attr:`SynthesisResult.target` keeps them all.
+    :attr:`SynthesisResult.target` keeps them all. ``exact_rms_rel``: the error at which an
+    answer is exact and the incumbent search stops (default: ten times what the target's written
+    decimal precision alone causes, at least 1e-10; :func:`~linkage_micp.target.exact_tolerance`).
     """
     from .model import MICPOptions
     from .solve import SOLVERS
 
     points = check_target(target)
     stride = timed_samples(points, samples)[1]
+    if exact_rms_rel is None:
+        exact_rms_rel = exact_tolerance(points)
+    elif not (isinstance(exact_rms_rel, (int, float)) and 0 <= exact_rms_rel < 1):
+        raise OptionsError(f"exact_rms_rel must be a number in [0, 1), got {exact_rms_rel!r}")
     weight = MICPOptions().weight if weight is None else weight
     if int(max_nodes) != max_nodes or max_nodes < 3:
         raise OptionsError(f"max_nodes must be an integer >= 3 (motor, fixed pivot, end effector), got {max_nodes!r}")
@@ -794,7 +801,7 @@ def synthesize(
                                     time_limit=float(time_limit), min_transmission_angle=min_transmission_angle,
                                     min_transmission_angle_deg=math.degrees(min_transmission_angle),
                                     seed=seed, weight=weight, mip_gap=mip_gap, micp=micp, T=len(points) // stride,
-                                    target_rows=len(points), sample_stride=stride)
+                                    target_rows=len(points), sample_stride=stride, exact_rms_rel=exact_rms_rel)
     settings.update(constraints=[repr(c) for c in constraints], solutions=solutions)
     run = _Run(points, stride, settings, float(time_limit), progress, log, constraints)
     budget = incumbent_time if incumbent_time is not None else time_limit / (2.0 if micp else 1.0)

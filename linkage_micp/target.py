@@ -32,6 +32,8 @@ __all__ = [
     "save_target",
     "resample_arc_length",
     "timed_samples",
+    "written_precision",
+    "exact_tolerance",
     "Normalization",
     "normalize",
 ]
@@ -190,6 +192,47 @@ def timed_samples(points: ArrayLike, samples: int | None = None, *, most: int = 
         )
     stride = n // int(samples)
     return array[::stride], stride
+
+
+EXACT_FLOOR = 1e-10
+"""Smallest ``rms_rel`` that counts as exact, whatever the data's precision (double rounding
+in the kinematics of large mechanisms)."""
+
+EXACT_FACTOR = 10.0
+"""An exact fit is one within this many times the rounding noise of the written target."""
+
+
+def _decimal_quantum(value: float) -> float | None:
+    """The place value of the last digit of ``value``'s shortest decimal form (``repr``: what a
+    CSV written from it holds): ``123.4567`` -> ``1e-4``, ``2.5e-07`` -> ``1e-8``; None for a
+    whole number (``0``, ``1200``), which says nothing of how the curve was rounded."""
+    mantissa, _, exponent = repr(abs(float(value))).partition("e")
+    fraction = mantissa.partition(".")[2].rstrip("0")
+    if not fraction and not exponent:
+        return None
+    return 10.0 ** (int(exponent or 0) - len(fraction))
+
+
+def written_precision(points: ArrayLike) -> float:
+    """The rounding quantum of the target's coordinates as written in decimal (user units): the
+    upper quartile of the last-digit place values of its coordinates that are not whole numbers
+    (:func:`_decimal_quantum`; a quartile, not the largest, since a value whose last written
+    digit happened to be 0 looks ten times coarser than it is); 0 when every coordinate is
+    whole. A CSV with 9 significant digits of values near 100 gives ``1e-6``; a curve computed
+    in floating point about ``1e-16`` times its magnitude."""
+    quanta = [q for q in map(_decimal_quantum, np.asarray(points, dtype=float).ravel()) if q is not None]
+    return float(np.quantile(quanta, 0.75)) if quanta else 0.0
+
+
+def exact_tolerance(points: ArrayLike) -> float:
+    """The ``rms_rel`` below which a fit of ``points`` is exact: :data:`EXACT_FACTOR` times the
+    rms_rel that rounding to :func:`written_precision` alone causes (a uniform error of
+    ``q / sqrt(12)`` per coordinate, ``q / sqrt(6)`` per point, over the larger side of the
+    bounding box), and at least :data:`EXACT_FLOOR`. A target traced by a linkage and written
+    with 9 significant digits, 250 units wide at 1e4 from the origin, gives about 1e-6."""
+    array = check_target(points)
+    side = float(np.max(array.max(axis=0) - array.min(axis=0)))
+    return max(EXACT_FLOOR, EXACT_FACTOR * written_precision(array) / math.sqrt(6.0) / side)
 
 
 @dataclass(frozen=True)

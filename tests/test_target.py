@@ -233,3 +233,29 @@ def test_timed_samples_name_the_possible_sample_counts(rows, samples, words):
     with pytest.raises(OptionsError) as err:
         timed_samples(curve, samples)
     assert words in str(err.value)
+
+
+@pytest.mark.parametrize("value, quantum", [(123.4567, 1e-4), (2.5e-07, 1e-8), (12345678.9, 0.1), (1200.0, None),
+                                            (0.0, None), (-0.125, 1e-3)])
+def test_decimal_quantum_reads_the_last_written_digit(value, quantum):
+    from linkage_micp.target import _decimal_quantum
+
+    assert _decimal_quantum(value) == (None if quantum is None else pytest.approx(quantum))
+
+
+def test_exact_tolerance_follows_the_written_precision_of_the_target():
+    from linkage_micp.kinematics import trajectory_error
+    from linkage_micp.target import EXACT_FLOOR, exact_tolerance, written_precision
+
+    linkage = _four_bar().transformed(250.0, (1e4, -3e3))
+    curve = simulate(linkage, 12).end_effector_path
+    assert exact_tolerance(curve) == EXACT_FLOOR                 # full doubles: the floor
+    written = read_target("x,y\n" + "".join(f"{x:.9g},{y:.9g}\n" for x, y in curve))
+    assert written_precision(written) == pytest.approx(1e-4)     # 9 digits of values near 1e4
+    tolerance = exact_tolerance(written)
+    # the true linkage is exact for the written curve, and the tolerance is not far above it
+    assert trajectory_error(linkage, written).rms_rel < tolerance < 1e-5
+    assert exact_tolerance(SQUARE_POINTS) == EXACT_FLOOR         # whole numbers say nothing
+
+
+SQUARE_POINTS = read_target(SQUARE)
