@@ -13,6 +13,7 @@ __all__ = [
     "OptionsError",
     "SolverUnavailableError",
     "SolverError",
+    "DependencyError",
 ]
 
 
@@ -38,3 +39,7 @@ class SolverUnavailableError(LinkageMicpError, RuntimeError):
 
 class SolverError(LinkageMicpError, RuntimeError):
     """A solver crashed or returned a status the library cannot interpret."""
+
+
+class DependencyError(LinkageMicpError, ImportError):
+    """An optional package a feature needs is not installed; the message names the pip extra."""

@@ -389,3 +389,28 @@ class Linkage:
             return cls.from_json(text)
         except LinkageFormatError as exc:
             raise LinkageFormatError(f"{path}: {exc}") from None
+
+    # -- CAD export and notebook display (linkage_micp.cad, linkage_micp.display) ---------------
+    def to_dxf(self, path: str | Path, t: float = 0.0, rod_width: float | None = None) -> Path:
+        """Write a DXF drawing at crank angle ``t`` (radians); see :func:`linkage_micp.cad.export_dxf`."""
+        from .cad import export_dxf
+
+        return export_dxf(self, path, t, rod_width)
+
+    def to_svg(self, path: str | Path, t: float = 0.0, rod_width: float | None = None) -> Path:
+        """Write an SVG drawing at crank angle ``t`` (radians); see :func:`linkage_micp.cad.export_svg`."""
+        from .cad import export_svg
+
+        return export_svg(self, path, t, rod_width)
+
+    def _repr_png_(self) -> bytes:
+        """The figure of :func:`linkage_micp.plotting.draw_linkage`, for Jupyter."""
+        from .display import linkage_png
+
+        return linkage_png(self)
+
+    def _repr_html_(self) -> str:
+        """The figure and a table of the nodes, for Jupyter."""
+        from .display import linkage_html
+
+        return linkage_html(self)

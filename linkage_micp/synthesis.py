@@ -276,6 +276,29 @@ class SynthesisResult:
                 written.update({f"{rank}/{key}": path for key, path in files.items()})
         return written
 
+    # -- notebook display (linkage_micp.display) -------------------------------------------------
+    def _repr_png_(self) -> bytes | None:
+        """The best verified linkage against the target, for Jupyter."""
+        from .display import result_png
+
+        return result_png(self)
+
+    def _repr_html_(self) -> str:
+        """The figure and a summary table (error, bound, gap, times), for Jupyter."""
+        from .display import result_html
+
+        return result_html(self)
+
+    def animate(self, frames: int = 72, fps: int = 24):
+        """One crank cycle of the best verified linkage against the target, as an inline
+        JavaScript animation (:func:`linkage_micp.display.inline_animation`)."""
+        from .display import inline_animation
+
+        if self.linkage is None:
+            raise LinkageMicpError("animate: this synthesis found no verified linkage; "
+                                   "raise time_limit or max_nodes and synthesize again")
+        return inline_animation(self.linkage, self.target, frames=frames, fps=fps)
+
 
 def _save_linkage(linkage: Linkage, verification: Verification, target: np.ndarray, folder: Path) -> dict[str, Path]:
     """``linkage.json``, ``figure.png`` and ``animation.gif`` of one verified linkage."""
