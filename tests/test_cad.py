@@ -12,7 +12,7 @@ import pytest
 
 from linkage_micp.cad import ANNOTATIONS, APP_ID, CRANK, GROUND, LAYERS, PATH, RODS, cad_drawing
 from linkage_micp.cli import main
-from linkage_micp.errors import OptionsError
+from linkage_micp.errors import DependencyError, OptionsError
 from linkage_micp.kinematics import DENSE_STEPS, simulate
 from linkage_micp.references import jansen
 
@@ -122,3 +122,12 @@ def test_cli_export_writes_dxf_and_svg_and_reports_bad_input_in_one_line(tmp_pat
 def test_import_linkage_micp_does_not_import_ezdxf():
     code = "import sys, linkage_micp; print('ezdxf' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
+
+
+def test_without_ezdxf_dxf_export_names_the_extra_to_install(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ezdxf", None)   # import ezdxf now raises ImportError
+    with pytest.raises(DependencyError, match=r"pip install 'linkage_micp\[cad\]'"):
+        jansen().to_dxf(tmp_path / "j.dxf")
+    source = jansen().save(tmp_path / "jansen.json")
+    assert main(["export", str(source), "--out", str(tmp_path / "j.dxf")]) == 1
+    assert "needs ezdxf" in capsys.readouterr().err
