@@ -14,8 +14,9 @@ reader finds each joint centre exactly where the kinematics puts it. One layer p
 - ``ANNOTATIONS``: an aligned dimension per link giving its length, and the node ids.
 
 Every pin hole and link carries the ids of its nodes: in DXF as XDATA of the application
-``LINKAGE_MICP`` (``node, ID`` for a hole, ``crank_centre`` for the crank centre's, ``link, ID1,
-ID2`` for a link), in SVG as ``data-node`` / ``data-nodes`` attributes. The SVG flips its y axis
+``LINKAGE_MICP`` (``node, ID`` for a hole, ``crank_centre`` for the crank centre's, ``crank, ID``
+for the crank, ``rod, PARENT, CHILD`` for a rod), in SVG as ``data-node`` (holes, absent on the
+crank centre's) and ``data-link`` (links) attributes. The SVG flips its y axis
 with one ``scale(1,-1)`` group so its coordinates are the linkage's too.
 
 ``ezdxf`` is imported only when a DXF is written (``pip install 'linkage_micp[cad]'``).
@@ -93,13 +94,14 @@ class Hole:
 
 @dataclass(frozen=True)
 class Slot:
-    """A slotted link: the stadium of half-width ``width / 2`` around the segment ``start``-``end``."""
+    """A slotted link: the stadium of half-width ``width / 2`` around the segment ``start``-``end``;
+    ``tags`` are ``("crank", MOTOR_ID)`` or ``("rod", PARENT_ID, CHILD_ID)``."""
 
     layer: str
     start: np.ndarray
     end: np.ndarray
     width: float
-    nodes: tuple[str, str]
+    tags: tuple[str, ...]
 
     def corners(self) -> np.ndarray:
         """The outline's four tangent points, counter-clockwise: each straight side, then a half circle."""
@@ -111,14 +113,14 @@ class Slot:
         # bulge 1: the segment from that vertex to the next is a counter-clockwise half circle
         points = [(*p, bulge) for p, bulge in zip(self.corners(), (0.0, 1.0, 0.0, 1.0))]
         outline = msp.add_lwpolyline(points, format="xyb", close=True, dxfattribs={"layer": self.layer})
-        outline.set_xdata(APP_ID, [(1000, "link"), *((1000, node) for node in self.nodes)])
+        outline.set_xdata(APP_ID, [(1000, tag) for tag in self.tags])
 
     def to_svg(self) -> str:
         a, b, c, d = self.corners()
         r = _num(0.5 * self.width)
         arc = f"A{r},{r} 0 0 1"
         return (f'<path class="link" d="M{_xy(a)} L{_xy(b)} {arc} {_xy(c)} L{_xy(d)} {arc} {_xy(a)} Z" '
-                f'data-nodes={quoteattr(" ".join(self.nodes))}/>')
+                f'data-link={quoteattr(" ".join(self.tags))}/>')
 
 
 @dataclass(frozen=True)
@@ -146,7 +148,8 @@ def _upright(direction: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class Dimension:
-    """The aligned dimension of one link's length, its line ``offset`` to the left of ``start``-``end``."""
+    """The aligned dimension of one link's length, its line ``offset`` to the left of ``start``-``end``
+    (listed left to right, so the text reads upright)."""
 
     layer: str
     start: np.ndarray
@@ -211,10 +214,6 @@ class CadDrawing:
     low: np.ndarray
     high: np.ndarray
 
-    def joints(self) -> dict[str | None, np.ndarray]:
-        """Every joint centre of the drawing by node id (``None``: the crank centre)."""
-        return {part.node: part.centre for part in self.parts if isinstance(part, Hole)}
-
 
 def _path_parts(linkage: Linkage) -> list[Polyline]:
     """The end-effector path over the dense cycle: one closed polyline, or one per assembled run."""
@@ -233,11 +232,12 @@ def _ground_triangle(xy: np.ndarray, size: float) -> Polyline:
 
 def _link_parts(layer: str, a: np.ndarray, b: np.ndarray, nodes: tuple[str | None, str], width: float
                 ) -> list[Hole | Slot | Dimension]:
-    """One slotted link from ``a`` to ``b``: its outline, a pin hole at each end, its dimension."""
+    """One slotted link from ``a`` to ``b`` (the crank when ``nodes[0]`` is ``None``, the crank
+    centre): its outline, a pin hole at each end, its dimension."""
     hole = 0.5 * HOLE_RATIO * width
-    names = tuple("crank centre" if n is None else n for n in nodes)
-    return [Slot(layer, a, b, width, names), Hole(layer, a, hole, nodes[0]), Hole(layer, b, hole, nodes[1]),
-            Dimension(ANNOTATIONS, a, b, 1.2 * width, 0.6 * width)]
+    tags = ("crank", nodes[1]) if nodes[0] is None else ("rod", *nodes)
+    return [Slot(layer, a, b, width, tags), Hole(layer, a, hole, nodes[0]), Hole(layer, b, hole, nodes[1]),
+            Dimension(ANNOTATIONS, *((a, b) if a[0] <= b[0] else (b, a)), 1.2 * width, 0.6 * width)]
 
 
 def _shortest_link(linkage: Linkage) -> float:

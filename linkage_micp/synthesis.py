@@ -44,6 +44,7 @@ from .verify import DEFAULT_MIN_TRANSMISSION_ANGLE, Verification, verify
 
 if TYPE_CHECKING:
     from .constraints import DesignConstraint
+    from .display import InlineAnimation
 
 __all__ = ["synthesize", "size_micp_options", "SynthesisResult", "CandidateReport", "MICPRound", "Progress",
            "REFINE_MARGIN", "MAX_SECTORS"]
@@ -289,7 +290,7 @@ class SynthesisResult:
 
         return result_html(self)
 
-    def animate(self, frames: int = 72, fps: int = 24):
+    def animate(self, frames: int = 72, fps: int = 24) -> InlineAnimation:
         """One crank cycle of the best verified linkage against the target, as an inline
         JavaScript animation (:func:`linkage_micp.display.inline_animation`)."""
         from .display import inline_animation

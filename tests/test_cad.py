@@ -57,8 +57,12 @@ def test_dxf_layers_hold_their_parts_and_the_dimensions_measure_the_rods(tmp_pat
     linkage = jansen()
     msp = ezdxf.readfile(linkage.to_dxf(tmp_path / "jansen.dxf", rod_width=2.0)).modelspace()
     links = msp.query("LWPOLYLINE").filter(lambda e: e.has_xdata(APP_ID))
-    assert len(links.query(f'*[layer=="{RODS}"]')) == len(linkage.rods)
-    assert len(links.query(f'*[layer=="{CRANK}"]')) == 1
+    tags = {e.dxf.layer: [] for e in links}
+    for link in links:
+        tags[link.dxf.layer].append(tuple(tag.value for tag in link.get_xdata(APP_ID)))
+    ids = linkage.ids
+    assert sorted(tags[RODS]) == sorted(("rod", ids[p], ids[c]) for p, c in linkage.rods)
+    assert tags[CRANK] == [("crank", ids[linkage.motor_index])]
     ground = msp.query(f'CIRCLE[layer=="{GROUND}"]')
     assert len(ground) == 1 + sum(n.kind == "fixed" for n in linkage.nodes)
     (path,) = msp.query(f'LWPOLYLINE[layer=="{PATH}"]')
