@@ -14,7 +14,7 @@ from linkage_micp.cad import ANNOTATIONS, APP_ID, CRANK, GROUND, LAYERS, PATH, R
 from linkage_micp.cli import main
 from linkage_micp.errors import DependencyError, OptionsError
 from linkage_micp.kinematics import DENSE_STEPS, simulate
-from linkage_micp.references import jansen
+from linkage_micp.references import jansen, random_linkage
 
 from test_plotting import LOCKED
 
@@ -51,6 +51,21 @@ def test_jansen_dxf_reads_back_with_every_joint_where_the_kinematics_puts_it(tmp
             assert np.max(np.abs(centre - pose[linkage.index(node_id)])) <= 1e-9
     assert centres and all(np.max(np.abs(c - linkage.motor.center)) <= 1e-9 for c in centres)
     assert layers == set(LAYERS) == {GROUND, CRANK, RODS, PATH, ANNOTATIONS}
+
+
+@pytest.mark.parametrize("seed, nodes", [(1, 5), (2, 6), (3, 8)])
+def test_random_linkages_read_back_exactly_in_dxf_and_svg(tmp_path, seed, nodes):
+    linkage = random_linkage(nodes, np.random.default_rng(seed))
+    t = float(np.random.default_rng(seed).uniform(0, 2 * math.pi))
+    pose = simulate(linkage, [t]).positions[0]
+    found, _, _ = _dxf_joints(linkage.to_dxf(tmp_path / "l.dxf", t=t))
+    root = ET.parse(linkage.to_svg(tmp_path / "l.svg", t=t)).getroot()
+    for hole in root.iter(f"{SVG}circle"):
+        if hole.get("data-node") is not None:
+            found[hole.get("data-node")].append(np.array([float(hole.get("cx")), float(hole.get("cy"))]))
+    assert set(found) == set(linkage.ids)
+    for node_id, centres in found.items():
+        assert np.max(np.abs(np.array(centres) - pose[linkage.index(node_id)])) <= 1e-9
 
 
 def test_dxf_layers_hold_their_parts_and_the_dimensions_measure_the_rods(tmp_path):
