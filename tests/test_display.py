@@ -4,6 +4,7 @@ image and a table, and ``result.animate()`` as matplotlib's JavaScript animation
 from __future__ import annotations
 
 import base64
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -75,3 +76,18 @@ def test_a_locking_linkage_is_displayed_with_its_table():
 
 def test_animation_of_a_linkage_has_one_frame_per_step():
     assert inline_animation(four_bar(), frames=4).html.count("data:image/png;base64,") == 4
+
+
+@pytest.mark.slow
+def test_a_result_without_a_linkage_shows_its_table_and_refuses_to_animate():
+    from linkage_micp.errors import LinkageMicpError
+    from linkage_micp.kinematics import simulate
+    from linkage_micp.synthesis import synthesize
+
+    result = synthesize(simulate(four_bar(), 8).end_effector_path, max_nodes=4, micp=False, time_limit=20)
+    empty = dataclasses.replace(result, linkage=None, verification=None)
+    assert empty._repr_png_() is None
+    html = empty._repr_html_()
+    assert "<td>verified linkage</td><td>none found</td>" in html and "<img" not in html
+    with pytest.raises(LinkageMicpError, match="found no verified linkage"):
+        empty.animate()
