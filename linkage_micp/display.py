@@ -132,7 +132,7 @@ class InlineAnimation:
         return self.html
 
 
-def inline_animation(linkage: Linkage, target: ArrayLike | None = None, *, frames: int = 72, fps: int = 24,
+def inline_animation(linkage: Linkage, target: ArrayLike | None = None, *, frames: int = 36, fps: int = 12,
                      title: str | None = None, dpi: float = 72) -> InlineAnimation:
     """One crank cycle of ``linkage`` in ``frames`` frames as matplotlib's JavaScript animation."""
     from matplotlib.animation import FuncAnimation
@@ -142,5 +142,8 @@ def inline_animation(linkage: Linkage, target: ArrayLike | None = None, *, frame
     if title is None and target is not None:
         title = f"rms_rel {trajectory_error(linkage, target).rms_rel:.2e}"
     ax, draw = _animation_scene(linkage, frames, target, title, labels=False, dpi=dpi, blit=False)
+    draw(0)
+    ax.figure.canvas.draw()   # lay the figure out once; the frames keep that layout
+    ax.figure.set_layout_engine("none")
     animation = FuncAnimation(ax.figure, draw, frames=frames, interval=1000 / fps, blit=False, repeat=True)
     return InlineAnimation(animation.to_jshtml(fps=fps, default_mode="loop"))

@@ -290,7 +290,7 @@ class SynthesisResult:
 
         return result_html(self)
 
-    def animate(self, frames: int = 72, fps: int = 24) -> InlineAnimation:
+    def animate(self, frames: int = 36, fps: int = 12) -> InlineAnimation:
         """One crank cycle of the best verified linkage against the target, as an inline
         JavaScript animation (:func:`linkage_micp.display.inline_animation`)."""
         from .display import inline_animation
