@@ -14,6 +14,7 @@ __all__ = [
     "SolverUnavailableError",
     "SolverError",
     "BudgetExceeded",
+    "DependencyError",
 ]
 
 
@@ -44,3 +45,7 @@ class SolverError(LinkageMicpError, RuntimeError):
 class BudgetExceeded(LinkageMicpError, TimeoutError):
     """A stage could not finish within the wall-clock time it was given (e.g. building a MICP
     too large for the time left); the message names the stage and the time it had."""
+
+
+class DependencyError(LinkageMicpError, ImportError):
+    """An optional package a feature needs is not installed; the message names the pip extra."""
