@@ -8,19 +8,39 @@ the parser from the registry, so a new subcommand is one decorated function::
     @subcommand("synth", "synthesize a linkage for a target curve", _synth_arguments)
     def _synth(args: argparse.Namespace) -> int: ...
 
-Exit codes: ``0`` on success, ``1`` when an input is bad (missing file, malformed JSON or CSV,
-any :class:`~linkage_micp.errors.LinkageMicpError`), ``2`` for a bad command line, ``3`` when
-``synth`` finds no verified linkage in its time limit, ``4`` when ``synth`` proves its design
-constraints infeasible (the message names the conflicting ones). Errors are one line on stderr,
-``linkage-micp: error: ...``.
+Exit codes:
+
+- ``0`` success;
+- ``1`` a bad input (missing, binary or malformed JSON or CSV file, an output path that cannot be
+  written, a solver that is not installed, another ``synth`` writing to the same ``--out``: any
+  :class:`~linkage_micp.errors.LinkageMicpError` or OSError);
+- ``2`` a bad command line (unknown option, a value out of its range, a figure name whose
+  extension matplotlib cannot write);
+- ``3`` ``synth`` found no verified linkage in its time limit, or ``check``'s linkage does not
+  assemble over the whole cycle (its JSON is still printed);
+- ``4`` ``synth`` proved its design constraints infeasible (the message names the conflicting ones);
+- ``130`` / ``143`` stopped by SIGINT (Ctrl-C) / SIGTERM. ``synth`` then stops its search at once
+  (the solver process is killed, its temporary files removed) and still writes ``--out``, with the
+  best verified linkage found so far and ``"interrupted": "SIGINT"`` (or ``"SIGTERM"``) in
+  ``report.json``. A signal while the files are being written lets the writing finish.
+
+Errors are one line on stderr, ``linkage-micp: error: ...``; no traceback. Every option and
+output path is checked before any work starts. Files are written whole or not at all
+(:mod:`linkage_micp.outputs`): ``synth`` writes ``--out`` as a temporary directory beside it that
+replaces the previous output directory only when complete (so a failed run never leaves an older
+run's ``linkage.json`` beside its ``report.json``), and holds a lock (``.DIR.lock`` beside it) from
+before the search, so a second ``synth`` into the same ``--out`` is refused at once.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,9 +48,11 @@ from typing import TextIO
 
 import numpy as np
 
-from .errors import LinkageMicpError
+from .enumeration import MAX_ENUMERATED_NODES
+from .errors import Interrupted, LinkageMicpError, OptionsError, SolverUnavailableError
 from .kinematics import Simulation, simulate, trajectory_error
 from .linkage import Linkage
+from .outputs import atomic_path, reserve
 from .target import load_target
 from .verify import DEFAULT_MIN_TRANSMISSION_ANGLE
 
@@ -66,15 +88,68 @@ def subcommand(
 
 
 # -- shared argument types and helpers ---------------------------------------------------------
-def _positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+def _integer(low: int, high: int | None = None) -> Callable[[str], int]:
+    """argparse type: an integer from ``low`` to ``high`` (no upper end when None)."""
+    wanted = f"an integer >= {low}" if high is None else f"an integer from {low} to {high}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {value}")
+        return value
+
+    return parse
+
+
+def _number(low: float = -math.inf, high: float = math.inf, *, positive: bool = False) -> Callable[[str], float]:
+    """argparse type: a finite number in ``[low, high)`` (``> 0`` when ``positive``)."""
+    wanted = "a positive number" if positive else "a finite number" if low == -math.inf else \
+        f"a number >= {low:g} and < {high:g}"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {text!r}") from None
+        if not (math.isfinite(value) and low <= value < high) or (positive and value <= 0):
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {text}")
+        return value
+
+    return parse
+
+
+def _figure_path(text: str) -> Path:
+    """argparse type: a figure file whose extension matplotlib writes (png, svg, pdf, ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    path = Path(text)
+    kinds = FigureCanvasBase.get_supported_filetypes()
+    if path.suffix[1:].lower() not in kinds:
+        got = f"extension {path.suffix!r}" if path.suffix else "no extension"
+        raise argparse.ArgumentTypeError(f"{text!r} has {got}; name the figure FIG.png, or one of "
+                                         f"{', '.join(sorted('.' + k for k in kinds))}")
+    return path
+
+
+def _gif_path(text: str) -> Path:
+    """argparse type: a ``.gif`` file name (the animation is written as GIF only)."""
+    path = Path(text)
+    if path.suffix.lower() != ".gif":
+        raise argparse.ArgumentTypeError(f"{text!r}: animations are written as GIF only; name the file ANIM.gif")
+    return path
+
+
+def _writable_file(path: Path) -> Path:
+    """``path`` when a file can be written there (its folder exists, it is no directory);
+    checked before the work that produces the file."""
+    if path.is_dir():
+        raise OptionsError(f"cannot write {str(path)!r}: it is a directory; give a file name")
+    if not path.parent.is_dir():
+        raise OptionsError(f"cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist; create it first")
+    return path
 
 
 def _add_linkage(parser: argparse.ArgumentParser) -> None:
@@ -101,7 +176,7 @@ def _write_csv(out: TextIO, header: Sequence[str], rows: np.ndarray) -> None:
 def _simulate_arguments(parser: argparse.ArgumentParser) -> None:
     """``simulate LINKAGE.json [--steps N] [--out PATH.csv]``."""
     _add_linkage(parser)
-    parser.add_argument("--steps", type=_positive_int, default=360, metavar="N",
+    parser.add_argument("--steps", type=_integer(1), default=360, metavar="N",
                         help="crank angles t = 2*pi*k/N over one cycle (default 360)")
     parser.add_argument("--out", type=Path, metavar="PATH.csv",
                         help="write t and every node's x, y; without it the end-effector path is "
@@ -111,6 +186,8 @@ def _simulate_arguments(parser: argparse.ArgumentParser) -> None:
 @subcommand("simulate", "positions over one crank cycle as CSV", _simulate_arguments)
 def _simulate(args: argparse.Namespace) -> int:
     """Every node's CSV to ``--out``, or the end-effector path as a target CSV on stdout."""
+    if args.out is not None:
+        _writable_file(args.out)
     linkage = Linkage.load(args.linkage)
     sim = simulate(linkage, args.steps)
     _warn_if_locked(sim)
@@ -119,7 +196,7 @@ def _simulate(args: argparse.Namespace) -> int:
         return 0
     header = ["t"] + [f"{node_id}_{axis}" for node_id in linkage.ids for axis in ("x", "y")]
     rows = np.column_stack([sim.angles, sim.positions.reshape(len(sim.angles), -1)])
-    with open(args.out, "w", newline="") as out:
+    with atomic_path(args.out) as tmp, open(tmp, "w", newline="") as out:
         _write_csv(out, header, rows)
     print(f"wrote {args.out} ({len(rows)} crank angles x {len(linkage.ids)} nodes)")
     return 0
@@ -132,11 +209,18 @@ def _check_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", type=Path, metavar="TARGET.csv", help="target curve (header x,y)")
 
 
-@subcommand("check", "trajectory error of a linkage against a target, as JSON", _check_arguments)
+@subcommand("check", "trajectory error of a linkage against a target, as JSON (exit 3 if it locks)",
+            _check_arguments)
 def _check(args: argparse.Namespace) -> int:
-    """Print :meth:`TrajectoryError.to_dict` (``assembles``, ``rms_rel``, ``sum_sq``, ...) as JSON."""
-    report = trajectory_error(Linkage.load(args.linkage), load_target(args.target))
-    print(json.dumps(report.to_dict(), indent=2))
+    """Print :meth:`TrajectoryError.to_dict` (``assembles``, ``rms_rel``, ``sum_sq``, ...) as JSON;
+    exit 3 (with a line on stderr) when the linkage does not assemble over the whole cycle."""
+    report = trajectory_error(Linkage.load(args.linkage), load_target(args.target)).to_dict()
+    print(json.dumps(report, indent=2))
+    if not report["assembles"]:
+        failure = report["failure"] or {}
+        print(f"{PROG}: error: the linkage does not assemble: node {failure.get('node')!r} at "
+              f"t = {failure.get('angle', math.nan):.6g} rad (exit 3)", file=sys.stderr)
+        return 3
     return 0
 
 
@@ -145,8 +229,9 @@ def _plot_arguments(parser: argparse.ArgumentParser) -> None:
     """``plot LINKAGE.json [TARGET.csv] --out FIG.png [--t ANGLE] [--title TEXT]``."""
     _add_linkage(parser)
     parser.add_argument("target", type=Path, nargs="?", metavar="TARGET.csv", help="optional target curve")
-    parser.add_argument("--out", type=Path, required=True, metavar="FIG.png", help="figure file (png, svg, pdf)")
-    parser.add_argument("--t", type=float, default=0.0, metavar="ANGLE", help="crank angle of the pose (radians)")
+    parser.add_argument("--out", type=_figure_path, required=True, metavar="FIG.png",
+                        help="figure file; its extension picks the format (png, svg, pdf, ...)")
+    parser.add_argument("--t", type=_number(), default=0.0, metavar="ANGLE", help="crank angle of the pose (radians)")
     parser.add_argument("--title", help="figure title (default: the linkage file name and rms_rel)")
 
 
@@ -155,6 +240,7 @@ def _plot(args: argparse.Namespace) -> int:
     """Save :func:`linkage_micp.plotting.save_figure`'s figure; with a target, its ``rms_rel`` is in the title."""
     from .plotting import save_figure
 
+    _writable_file(args.out)
     linkage = Linkage.load(args.linkage)
     title = args.title or args.linkage.name
     target = None
@@ -162,7 +248,8 @@ def _plot(args: argparse.Namespace) -> int:
         target = load_target(args.target)
         rms_rel = trajectory_error(linkage, target).rms_rel
         title += f"  (rms_rel = {rms_rel:.3g})" if math.isfinite(rms_rel) else ""
-    save_figure(linkage, args.out, target=target, title=title, t=args.t)
+    with atomic_path(args.out) as tmp:
+        save_figure(linkage, tmp, target=target, title=title, t=args.t)
     print(f"wrote {args.out}")
     return 0
 
@@ -171,9 +258,9 @@ def _plot(args: argparse.Namespace) -> int:
 def _animate_arguments(parser: argparse.ArgumentParser) -> None:
     """``animate LINKAGE.json --out ANIM.gif [--frames N] [--fps N] [--target T.csv] [--title TEXT]``."""
     _add_linkage(parser)
-    parser.add_argument("--out", type=Path, required=True, metavar="ANIM.gif", help="animated GIF to write")
-    parser.add_argument("--frames", type=_positive_int, default=72, metavar="N", help="frames per cycle (default 72)")
-    parser.add_argument("--fps", type=_positive_int, default=24, metavar="N", help="frames per second (default 24)")
+    parser.add_argument("--out", type=_gif_path, required=True, metavar="ANIM.gif", help="animated GIF to write")
+    parser.add_argument("--frames", type=_integer(1), default=72, metavar="N", help="frames per cycle (default 72)")
+    parser.add_argument("--fps", type=_integer(1), default=24, metavar="N", help="frames per second (default 24)")
     parser.add_argument("--target", type=Path, metavar="T.csv", help="optional target curve")
     parser.add_argument("--title", help="title (default: the linkage file name)")
 
@@ -183,10 +270,11 @@ def _animate(args: argparse.Namespace) -> int:
     """Write :func:`linkage_micp.plotting.animate`'s GIF."""
     from .plotting import animate
 
+    _writable_file(args.out)
     linkage = Linkage.load(args.linkage)
     target = load_target(args.target) if args.target is not None else None
-    animate(linkage, args.out, frames=args.frames, fps=args.fps, target=target,
-            title=args.title or args.linkage.name)
+    with atomic_path(args.out) as tmp:
+        animate(linkage, tmp, frames=args.frames, fps=args.fps, target=target, title=args.title or args.linkage.name)
     print(f"wrote {args.out} ({args.frames} frames)")
     return 0
 
@@ -194,16 +282,17 @@ def _animate(args: argparse.Namespace) -> int:
 # -- entry point -------------------------------------------------------------------------------
 def _synth_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", metavar="TARGET.csv", type=Path, help="target curve (x,y CSV)")
-    parser.add_argument("--max-nodes", type=_positive_int, required=True, metavar="K",
-                        help="most nodes: motor + fixed + movable (>= 3)")
-    parser.add_argument("--pieces", type=_positive_int, default=9, metavar="S",
-                        help="breakpoints of the MICP's square bounds (default 9)")
+    parser.add_argument("--max-nodes", type=_integer(3, MAX_ENUMERATED_NODES), required=True, metavar="K",
+                        help=f"most nodes: motor + fixed + movable, 3 to {MAX_ENUMERATED_NODES}")
+    parser.add_argument("--pieces", type=_integer(2), default=9, metavar="S",
+                        help="breakpoints of the MICP's square bounds, >= 2 (default 9)")
     parser.add_argument("--solver", choices=("highs", "scip", "gurobi"), default="highs")
-    parser.add_argument("--time-limit", type=float, default=50.0, metavar="SECONDS",
+    parser.add_argument("--time-limit", type=_number(positive=True), default=50.0, metavar="SECONDS",
                         help="wall-clock limit of the synthesis (default 50; writing the files adds a few seconds)")
-    parser.add_argument("--min-angle", type=float, default=math.degrees(DEFAULT_MIN_TRANSMISSION_ANGLE),
-                        metavar="DEG", help="smallest transmission angle over the whole cycle (default 5)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--min-angle", type=_number(0.0, 90.0), default=math.degrees(DEFAULT_MIN_TRANSMISSION_ANGLE),
+                        metavar="DEG", help="smallest transmission angle over the whole cycle, "
+                                            "in [0, 90) degrees (default 5)")
+    parser.add_argument("--seed", type=_integer(0), default=0, metavar="N", help="seed of the random starts, >= 0")
     parser.add_argument("--no-micp", action="store_true", help="incumbent engine and refinement only")
     parser.add_argument("--fix-center", type=_point, metavar="X,Y", help="pin the crank centre (user units)")
     parser.add_argument("--fix-pivot", type=_point, action="append", default=[], metavar="X,Y",
@@ -213,16 +302,19 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
                              "counter-clockwise)")
     parser.add_argument("--forbid", type=Path, action="append", default=[], metavar="POLYGON.csv",
                         help="no node enters this convex polygon (repeatable)")
-    parser.add_argument("--min-rod", type=float, metavar="LENGTH", help="shortest rod and crank (user units)")
-    parser.add_argument("--max-rod", type=float, metavar="LENGTH", help="longest rod and crank (user units)")
+    parser.add_argument("--min-rod", type=_number(positive=True), metavar="LENGTH",
+                        help="shortest rod and crank (user units)")
+    parser.add_argument("--max-rod", type=_number(positive=True), metavar="LENGTH",
+                        help="longest rod and crank (user units)")
     parser.add_argument("--nodes", type=_count, metavar="N|LO:HI",
                         help="exactly N nodes, or between LO and HI (either may be left out)")
     parser.add_argument("--rods", type=_count, metavar="N|LO:HI",
                         help="exactly N rods (crank + 2 per movable node), or between LO and HI")
-    parser.add_argument("--solutions", type=_positive_int, default=1, metavar="K",
+    parser.add_argument("--solutions", type=_integer(1), default=1, metavar="K",
                         help="up to K verified linkages of distinct topologies, written to DIR/1, DIR/2, ...")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
-                        help="writes linkage.json, report.json, figure.png, animation.gif")
+                        help="writes linkage.json, report.json, figure.png, animation.gif; a new directory or "
+                             "one a previous synth wrote (replaced whole when the run ends)")
 
 
 def _count(text: str) -> int | tuple[int | None, int | None]:
@@ -287,25 +379,50 @@ class _ProgressLine:
             self.stream.write("\n")
 
 
+def _solver_ready(args: argparse.Namespace) -> None:
+    """An OptionsError in CLI terms, before any search, when ``--solver`` cannot run."""
+    from .solve import _MODULES, _check_available
+
+    if args.no_micp:
+        return
+    try:
+        _check_available(args.solver)
+    except SolverUnavailableError as exc:
+        why = f"has no usable licence ({exc.__cause__})" if exc.__cause__ is not None else \
+            f"needs the Python package {_MODULES[args.solver]!r}, which is not installed"
+        raise OptionsError(f"--solver {args.solver} {why}; use --solver highs or --solver scip, "
+                           "or --no-micp for the incumbent engine only") from None
+
+
 @subcommand("synth", "synthesize a verified linkage that traces a target curve", _synth_arguments)
 def _synth(args: argparse.Namespace) -> int:
+    """Check everything, hold ``--out``, search, then write ``--out`` whole (see the module docstring)."""
     from .synthesis import synthesize
 
+    _solver_ready(args)
     target = load_target(args.target)
-    progress = _ProgressLine(sys.stderr)
-    try:
-        result = synthesize(target, max_nodes=args.max_nodes, pieces=args.pieces, solver=args.solver,
-                            time_limit=args.time_limit, min_transmission_angle=math.radians(args.min_angle),
-                            seed=args.seed, micp=not args.no_micp, constraints=_design_constraints(args),
-                            solutions=args.solutions, progress=progress)
-    finally:
-        progress.close()
-    written = result.save(args.out)
+    constraints = _design_constraints(args)
+    with reserve(args.out):
+        progress = _ProgressLine(sys.stderr)
+        try:
+            result = synthesize(target, max_nodes=args.max_nodes, pieces=args.pieces, solver=args.solver,
+                                time_limit=args.time_limit, min_transmission_angle=math.radians(args.min_angle),
+                                seed=args.seed, micp=not args.no_micp, constraints=constraints,
+                                solutions=args.solutions, progress=progress)
+        finally:
+            progress.close()
+        with _SIGNALS.deferred():
+            written = result.save(args.out)
     print(result.summary())
     print("wrote " + ", ".join(str(p) for p in written.values()))
+    if result.interrupted is not None:
+        kept = "the best verified linkage found before it" if result.ok else "the report (no verified linkage yet)"
+        print(f"{PROG}: error: interrupted by {result.interrupted}; {args.out} holds {kept}", file=sys.stderr)
+        return _signal_exit(result.interrupted)
     if not result.ok and result.infeasible:
         named = "; ".join(repr(c) for c in result.conflict or ()) or "none: the MICP's own box and rod bounds"
-        print(f"{PROG}: error: the design constraints cannot all be met (proven by the MICP); "
+        how = "proven by the MICP" if result.rounds else f"no topology of at most {args.max_nodes} nodes meets them"
+        print(f"{PROG}: error: the design constraints cannot all be met ({how}); "
               f"conflicting: {named}", file=sys.stderr)
         return 4
     if not result.ok:
@@ -313,6 +430,53 @@ def _synth(args: argparse.Namespace) -> int:
               "(raise --time-limit or --max-nodes, or lower --min-angle)", file=sys.stderr)
         return 3
     return 0
+
+
+class _Signals:
+    """SIGINT and SIGTERM as :class:`~linkage_micp.errors.Interrupted`, raised at the first signal
+    only; later signals, and any inside :meth:`deferred`, are recorded in :attr:`received`, so
+    that killing the solver, removing temporary files and writing the outputs finish."""
+
+    def __init__(self) -> None:
+        self.received: str | None = None
+        self.defer = False
+
+    def __call__(self, number: int, frame) -> None:
+        first = self.received is None
+        self.received = self.received or signal.Signals(number).name
+        if first and not self.defer:
+            raise Interrupted(self.received)
+
+    @contextlib.contextmanager
+    def installed(self):
+        """These handlers for the block (from the main thread only: elsewhere Python has none)."""
+        self.received, self.defer = None, False
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+        previous = {number: signal.signal(number, self) for number in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield self
+        finally:
+            for number, handler in previous.items():
+                signal.signal(number, handler)
+
+    @contextlib.contextmanager
+    def deferred(self):
+        """Signals in the block are recorded, not raised."""
+        self.defer = True
+        try:
+            yield
+        finally:
+            self.defer = False
+
+
+_SIGNALS = _Signals()
+
+
+def _signal_exit(name: str) -> int:
+    """The shell's exit code of a process stopped by signal ``name``: 128 + its number."""
+    return 128 + signal.Signals[name].value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -342,11 +506,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse has printed the usage error (or --help)
         return exc.code if isinstance(exc.code, int) else 2
-    try:
-        return args.run(args)
-    except (LinkageMicpError, OSError) as exc:
-        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
-        return 1
+    with _SIGNALS.installed() as signals:
+        try:
+            code = args.run(args)
+        except KeyboardInterrupt as exc:   # errors.Interrupted from the handlers, or a Ctrl-C before they are in
+            name = getattr(exc, "signal", "SIGINT")
+            print(f"{PROG}: error: interrupted by {name}; nothing was written", file=sys.stderr)
+            return _signal_exit(name)
+        except (LinkageMicpError, OSError) as exc:
+            print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+            code = 1
+    if signals.received is not None and code < 128:   # a signal while the files were written
+        print(f"{PROG}: error: {signals.received} received while the files were written; they are complete",
+              file=sys.stderr)
+        return _signal_exit(signals.received)
+    return code
 
 
 if __name__ == "__main__":

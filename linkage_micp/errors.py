@@ -13,6 +13,8 @@ __all__ = [
     "OptionsError",
     "SolverUnavailableError",
     "SolverError",
+    "OutputBusyError",
+    "Interrupted",
 ]
 
 
@@ -38,3 +40,20 @@ class SolverUnavailableError(LinkageMicpError, RuntimeError):
 
 class SolverError(LinkageMicpError, RuntimeError):
     """A solver crashed or returned a status the library cannot interpret."""
+
+
+class OutputBusyError(LinkageMicpError, RuntimeError):
+    """Another run is writing to the same output directory (:mod:`linkage_micp.outputs`)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by a signal; ``signal`` names it (``"SIGINT"``, ``"SIGTERM"``).
+
+    A :class:`KeyboardInterrupt`, not a :class:`LinkageMicpError`, so that no ``except
+    Exception`` on the way swallows it; the ``linkage-micp`` command raises it from its signal
+    handlers and :func:`linkage_micp.synthesis.synthesize` turns it (or a plain Ctrl-C in a
+    notebook) into a partial result marked interrupted."""
+
+    def __init__(self, signal: str = "SIGINT") -> None:
+        super().__init__(signal)
+        self.signal = signal

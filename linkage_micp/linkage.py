@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import LinkageFormatError
+from .outputs import atomic_path
 
 __all__ = ["FORMAT", "MOTOR", "FIXED", "MOVABLE", "KINDS", "Motor", "Node", "Linkage"]
 
@@ -40,9 +41,13 @@ def _finite(value: Any, where: str) -> float:
     """``value`` as a finite float, or a LinkageFormatError naming ``where``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
         raise LinkageFormatError(f"{where} must be a number, got {value!r}")
-    if not math.isfinite(value):
+    try:
+        number = float(value)
+    except OverflowError:
+        raise LinkageFormatError(f"{where} must be finite, got an integer too large for a float") from None
+    if not math.isfinite(number):
         raise LinkageFormatError(f"{where} must be finite, got {value!r}")
-    return float(value)
+    return number
 
 
 def _point(value: Any, where: str) -> Point:
@@ -354,6 +359,8 @@ class Linkage:
                 raise LinkageFormatError(f"field {key!r} is missing")
         if not isinstance(doc["nodes"], Sequence) or isinstance(doc["nodes"], str):
             raise LinkageFormatError(f"field 'nodes' must be a list, got {doc['nodes']!r}")
+        if not isinstance(doc["end_effector"], str):
+            raise LinkageFormatError(f"field 'end_effector' must be a node id (a string), got {doc['end_effector']!r}")
         known = {"format", "motor", "nodes", "end_effector"}
         return cls(
             motor=Motor.from_dict(doc["motor"]),
@@ -369,22 +376,29 @@ class Linkage:
     def from_json(cls, text: str) -> Linkage:
         try:
             doc = json.loads(text)
-        except json.JSONDecodeError as exc:
+        except ValueError as exc:   # JSONDecodeError, or an integer of more than 4300 digits
             raise LinkageFormatError(f"not valid JSON: {exc}") from None
+        except RecursionError:
+            raise LinkageFormatError("not valid JSON: arrays or objects nested too deeply; "
+                                     "give a linkage-micp/1 document") from None
         return cls.from_dict(doc)
 
     def save(self, path: str | Path) -> Path:
         path = Path(path)
-        path.write_text(self.to_json() + "\n")
+        with atomic_path(path) as tmp:
+            tmp.write_text(self.to_json() + "\n")
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> Linkage:
         path = Path(path)
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise LinkageFormatError(f"cannot read linkage file {str(path)!r}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise LinkageFormatError(f"{path}: not a UTF-8 text file (byte {exc.start}); give a "
+                                     "linkage-micp/1 JSON file") from None
         try:
             return cls.from_json(text)
         except LinkageFormatError as exc:

@@ -108,7 +108,7 @@ class _Stream:
     done_at: float = math.inf
     error: str | None = None
     killed: bool = False
-    interrupted: bool = False
+    interrupted: KeyboardInterrupt | None = None
     returncode: int | None = None
     log_tail: deque = field(default_factory=lambda: deque(maxlen=_LOG_TAIL))
 
@@ -264,10 +264,10 @@ def _watch(request_path: Path, time_limit: float, log: Callable[[str], None] | N
         threading.Thread(target=_read_messages, args=(proc.stdout, inbox), daemon=True),
         threading.Thread(target=_read_log, args=(proc.stderr, inbox), daemon=True),
     ]
-    for reader in readers:
-        reader.start()
-    open_pipes = len(readers)
     try:
+        for reader in readers:
+            reader.start()
+        open_pipes = len(readers)
         while open_pipes:
             remaining = deadline - time.monotonic()
             if stream.done is not None:
@@ -289,14 +289,15 @@ def _watch(request_path: Path, time_limit: float, log: Callable[[str], None] | N
                     log(message[1])
             else:
                 stream.receive(message)
-    except KeyboardInterrupt:
-        stream.interrupted = True
+    except KeyboardInterrupt as exc:   # solve() re-raises it once the child is gone
+        stream.interrupted = exc
     finally:
         if proc.poll() is None:
             proc.kill()
         stream.returncode = proc.wait()
         for reader in readers:
-            reader.join(timeout=_EXIT_SECONDS)
+            if reader.is_alive():
+                reader.join(timeout=_EXIT_SECONDS)
         proc.stdout.close()
         proc.stderr.close()
     return stream
@@ -318,12 +319,6 @@ def _outcome(stream: _Stream, solver: str, time_limit: float) -> tuple[str, str]
                 "unbounded: bound every variable, or raise time_limit"
             )
         return code, message
-    if stream.interrupted:
-        return (
-            "time_limit" if has else "no_incumbent",
-            f"the {solver} solve was interrupted (KeyboardInterrupt); the result is the best "
-            "incumbent it reported",
-        )
     if stream.killed:
         return (
             "time_limit" if has else "no_incumbent",
@@ -375,10 +370,13 @@ def solve(
 
     Returns:
         A :class:`SolveResult`. When it is ``ok``, the incumbent's values are loaded into the
-        model's variables. Limits, infeasibility, a killed solver and a KeyboardInterrupt
-        (which stops the solve, as in Gurobi) are statuses, not errors.
+        model's variables. Limits, infeasibility and a killed solver are statuses, not errors.
 
     Raises:
+        KeyboardInterrupt: (or :class:`~linkage_micp.errors.Interrupted`, a signal) during the
+            solve, re-raised once the solver process is killed and reaped and its temporary
+            directory (``linkage_micp_*``: ``model.lp``, ``request.pkl``) removed; the best
+            incumbent it reported is loaded into the model's variables first.
         OptionsError: a bad option, a nonlinear non-quadratic model, or an SOS/quadratic model
             given to HiGHS.
         SolverUnavailableError: the solver package is missing (or Gurobi has no licence).
@@ -415,6 +413,8 @@ def solve(
             var = columns.get(name)
             if var is not None:
                 var.set_value(float(value), skip_validation=True)
+    if stream.interrupted is not None:
+        raise stream.interrupted
     if stream.start_message:
         message = f"{message}; {stream.start_message}"
     return SolveResult(

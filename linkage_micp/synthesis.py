@@ -133,6 +133,8 @@ class SynthesisResult:
     stage_times: dict[str, float]
     log: list[str] = field(default_factory=list)
     conflict_set: tuple[tuple[DesignConstraint, ...], bool] | None = None
+    interrupted: str | None = None
+    """The signal that stopped the run early (``"SIGINT"`` for a KeyboardInterrupt), or None."""
 
     @property
     def ok(self) -> bool:
@@ -142,8 +144,11 @@ class SynthesisResult:
     @property
     def infeasible(self) -> bool:
         """True when the MICP proved that no linkage of its class meets the design constraints
-        (its first round ended ``infeasible``); :attr:`conflict` says which constraints."""
-        return bool(self.rounds) and self.rounds[0].status == "infeasible"
+        (its first round ended ``infeasible``), or when no topology of at most ``max_nodes``
+        nodes is admitted by them (no MICP round then); :attr:`conflict` says which constraints."""
+        if not self.rounds:
+            return self.conflict_set is not None
+        return self.rounds[0].status == "infeasible"
 
     @property
     def conflict(self) -> tuple[DesignConstraint, ...] | None:
@@ -221,12 +226,14 @@ class SynthesisResult:
             "infeasible": self.infeasible,
             "conflict": None if self.conflict is None else [repr(c) for c in self.conflict],
             "conflict_minimal": self.conflict_minimal,
+            "interrupted": self.interrupted,
             "log": self.log,
         }
 
     def summary(self) -> str:
         """A one-screen summary."""
-        lines = []
+        lines = [] if self.interrupted is None else \
+            [f"interrupted by {self.interrupted}: the best verified linkage found before it (if any)"]
         if self.ok:
             v = self.verification
             lines.append(f"verified linkage: {len(self.linkage.nodes)} nodes, rms_rel {v.error.rms_rel:.3e}, "
@@ -260,21 +267,27 @@ class SynthesisResult:
         """Write ``report.json`` and the best linkage's ``linkage.json``, ``figure.png`` and
         ``animation.gif`` to ``directory``; with ``solutions > 1`` also each solution's files
         (and its ``verification.json``) to ``directory/1``, ``directory/2``, ... in rank order.
-        Returns the paths written (solution files keyed ``"1/linkage"``, ...)."""
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        written = {"report": out / "report.json"}
-        written["report"].write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        if self.linkage is not None:
-            written.update(_save_linkage(self.linkage, self.verification, self.target, out))
-        if self.settings["solutions"] > 1:
-            for rank, c in enumerate(self.solutions, 1):
-                folder = out / str(rank)
-                files = _save_linkage(c.linkage, c.verification, self.target, folder)
-                files["verification"] = folder / "verification.json"
-                files["verification"].write_text(json.dumps({"rank": rank, **c.to_dict()}, indent=2) + "\n")
-                written.update({f"{rank}/{key}": path for key, path in files.items()})
-        return written
+        Returns the paths written (solution files keyed ``"1/linkage"``, ...).
+
+        The files are written to a temporary directory beside ``directory`` that replaces it
+        only when all are written (:func:`linkage_micp.outputs.atomic_directory`): a previous
+        output directory is replaced whole, and a failure leaves it as it was. A directory
+        holding other files is refused (OptionsError), as is one another run is writing to
+        (OutputBusyError)."""
+        from .outputs import atomic_directory
+
+        with atomic_directory(directory) as tmp:
+            written = {"report": tmp / "report.json"}
+            written["report"].write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+            if self.linkage is not None:
+                written.update(_save_linkage(self.linkage, self.verification, self.target, tmp))
+            if self.settings["solutions"] > 1:
+                for rank, c in enumerate(self.solutions, 1):
+                    files = _save_linkage(c.linkage, c.verification, self.target, tmp / str(rank))
+                    files["verification"] = tmp / str(rank) / "verification.json"
+                    files["verification"].write_text(json.dumps({"rank": rank, **c.to_dict()}, indent=2) + "\n")
+                    written.update({f"{rank}/{key}": path for key, path in files.items()})
+        return {key: Path(directory) / path.relative_to(tmp) for key, path in written.items()}
 
 
 def _save_linkage(linkage: Linkage, verification: Verification, target: np.ndarray, folder: Path) -> dict[str, Path]:
@@ -722,6 +735,13 @@ def synthesize(
     (isomorphic ones counted once), found by the incumbent engine and by MICP rounds with no-good
     cuts on the topologies already returned (:attr:`SynthesisResult.solutions`). ``progress(stage,
     info)`` is called at every step.
+
+    Every option is checked before any search (OptionsError). When no topology of at most
+    ``max_nodes`` nodes is admitted by the design constraints, the result is at once
+    :attr:`~SynthesisResult.infeasible`, its conflict naming them. A KeyboardInterrupt (Ctrl-C in
+    a notebook, or :class:`~linkage_micp.errors.Interrupted` from a signal handler) stops the
+    search: the solver process is killed and its files removed, and the result holds the
+    candidates verified so far, its :attr:`~SynthesisResult.interrupted` naming the signal.
     """
     from .model import MICPOptions
     from .solve import SOLVERS
@@ -736,10 +756,14 @@ def synthesize(
         raise OptionsError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
     if not 0 <= min_transmission_angle < math.pi / 2:
         raise OptionsError(f"min_transmission_angle must be in [0, pi/2) radians, got {min_transmission_angle!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise OptionsError(f"seed must be an integer >= 0, got {seed!r}")
     if isinstance(solutions, bool) or not isinstance(solutions, int) or solutions < 1:
         raise OptionsError(f"solutions must be a positive integer (how many distinct topologies), got {solutions!r}")
     if micp:
         _check_solver(solver)
+        size_micp_options(Normalization(1.0, (0.0, 0.0)), None, max_nodes=max_nodes, pieces=pieces, solver=solver,
+                          weight=weight, **dict(micp_options or {}))   # bad options fail before any search
     settings: dict[str, Any] = dict(max_nodes=int(max_nodes), pieces=int(pieces), solver=solver,
                                     time_limit=float(time_limit), min_transmission_angle=min_transmission_angle,
                                     min_transmission_angle_deg=math.degrees(min_transmission_angle),
@@ -747,14 +771,44 @@ def synthesize(
     settings.update(constraints=[repr(c) for c in constraints], solutions=solutions)
     run = _Run(points, settings, float(time_limit), progress, log, constraints)
     budget = incumbent_time if incumbent_time is not None else time_limit / (2.0 if micp else 1.0)
-    _incumbents(run, max(0.5, min(budget, run.remaining() - 1.0)), seed)
-    if micp:
-        _micp(run, dict(micp_options or {}), cut_rounds, tolerance)
+    interrupted = None
+    run.conflict = _no_topology_conflict(run)
+    try:
+        if run.conflict is None:
+            run.note("incumbent", f"searching the topologies of up to {max_nodes} nodes")
+            _incumbents(run, max(0.5, min(budget, run.remaining() - 1.0)), seed)
+            if micp:
+                _micp(run, dict(micp_options or {}), cut_rounds, tolerance)
+    except KeyboardInterrupt as exc:   # Ctrl-C, or errors.Interrupted from a signal handler
+        interrupted = getattr(exc, "signal", "SIGINT")
+        run.note("interrupted", f"{interrupted}: stopped; keeping the candidates verified so far")
     best = run.best()
     run.note("done", "verified linkage found" if best else "no verified linkage")
     return SynthesisResult(points, run.norm, None if best is None else best.linkage,
                            None if best is None else best.verification, run.candidates, run.rounds,
-                           settings, run.times, run.lines, run.conflict)
+                           settings, run.times, run.lines, run.conflict, interrupted)
+
+
+def _no_topology_conflict(run: _Run) -> tuple[tuple[DesignConstraint, ...], bool] | None:
+    """When no topology of at most ``max_nodes`` nodes is admitted by the design constraints
+    (:meth:`~linkage_micp.constraints.DesignConstraint.admits`), an irreducible set of them that
+    admits none (a deletion filter, as :func:`_explain_infeasibility`, exact here since
+    ``admits`` is); else None."""
+    from .constraints import admits
+    from .enumeration import topologies_up_to
+
+    topologies = topologies_up_to(run.settings["max_nodes"])
+    kept = list(run.constraints)
+    if any(admits(kept, t) for t in topologies):
+        return None
+    for constraint in run.constraints:
+        trial = [c for c in kept if c is not constraint]
+        if not any(admits(trial, t) for t in topologies):
+            kept = trial
+    named = ", ".join(repr(c) for c in kept)
+    run.note("incumbent", f"no topology of at most {run.settings['max_nodes']} nodes meets {named}; "
+                          "infeasible without a search")
+    return tuple(kept), True
 
 
 def _check_solver(solver: str) -> None:

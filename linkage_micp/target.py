@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike
 
 from .errors import OptionsError, TargetCurveError
 from .linkage import Linkage
+from .outputs import atomic_path
 
 __all__ = [
     "MIN_ROWS",
@@ -90,7 +91,10 @@ def read_target(text: str, min_rows: int = MIN_ROWS) -> np.ndarray:
     Blank lines are skipped; errors name the line (1-based, the header is line 1) and column.
     The same format holds other point lists (e.g. a region's polygon, ``min_rows=3``).
     """
-    rows = [(n, row) for n, row in enumerate(csv.reader(io.StringIO(text.lstrip("\ufeff"))), start=1) if row]
+    try:
+        rows = [(n, row) for n, row in enumerate(csv.reader(io.StringIO(text.lstrip("\ufeff"))), start=1) if row]
+    except csv.Error as exc:   # a NUL byte, a field over the csv module's size limit
+        raise TargetCurveError(f"not a CSV text file ({exc}); give a text file with header 'x,y'") from None
     if not rows or tuple(cell.strip() for cell in rows[0][1]) != HEADER:
         got = ",".join(rows[0][1]) if rows else "an empty file"
         raise TargetCurveError(f"the first line must be the header 'x,y', got {got!r}; add the header line")
@@ -108,9 +112,12 @@ def load_target(path: str | Path, min_rows: int = MIN_ROWS) -> np.ndarray:
     """Read a target CSV file (see :func:`read_target`); errors start with the path."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise TargetCurveError(f"cannot read target file {str(path)!r}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise TargetCurveError(f"{path}: not a UTF-8 text file (byte {exc.start}); give a CSV file "
+                               "with header 'x,y'") from None
     try:
         return read_target(text, min_rows)
     except TargetCurveError as exc:
@@ -122,7 +129,8 @@ def save_target(path: str | Path, points: ArrayLike) -> Path:
     array = check_target(points)
     lines = [",".join(HEADER), *(f"{x!r},{y!r}" for x, y in array.tolist())]
     path = Path(path)
-    path.write_text("\n".join(lines) + "\n")
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
     return path
 
 

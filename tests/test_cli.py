@@ -84,8 +84,8 @@ def test_simulate_reports_locking(locked, tmp_path, capsys):
 
 
 # -- check -------------------------------------------------------------------------------------
-def _check(capsys, *args: str) -> dict:
-    assert main(["check", *args]) == 0
+def _check(capsys, *args: str, code: int = 0) -> dict:
+    assert main(["check", *args]) == code
     return json.loads(capsys.readouterr().out)
 
 
@@ -109,7 +109,7 @@ def test_check_measures_a_shifted_target(four_bar, tmp_path, capsys):
 
 
 def test_check_locked_linkage_reports_failure(locked, traced, capsys):
-    report = _check(capsys, str(locked), str(traced))
+    report = _check(capsys, str(locked), str(traced), code=3)
     assert report["assembles"] is False and report["rms_rel"] is None and report["min_sin_angle"] == 0.0
     assert report["failure"]["node"] == "n3"
     assert 0.0 < report["failure"]["angle"] < math.pi

@@ -5,6 +5,7 @@ import io
 import itertools
 import math
 import pickle
+import tempfile
 
 import numpy as np
 import pyomo.environ as pyo
@@ -485,7 +486,8 @@ def test_crashing_child_is_an_error_status(monkeypatch, tmp_path):
 
 
 @needs_highs
-def test_keyboard_interrupt_stops_the_solve_and_keeps_the_incumbent():
+def test_keyboard_interrupt_kills_the_solver_and_removes_its_files(tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     seen = []
 
     def interrupt_after_incumbents(line):
@@ -493,11 +495,9 @@ def test_keyboard_interrupt_stops_the_solve_and_keeps_the_incumbent():
         if len(seen) > 40:
             raise KeyboardInterrupt
 
-    m = market_split(slack=True)
-    result = solve(m, "highs", time_limit=60, log=interrupt_after_incumbents)
-    assert "interrupted" in result.message
-    assert result.status == ("time_limit" if result.ok else "no_incumbent")
-    assert result.wall_time < 60
+    with pytest.raises(KeyboardInterrupt):
+        solve(market_split(slack=True), "highs", time_limit=60, log=interrupt_after_incumbents)
+    assert list(tmp_path.iterdir()) == []   # linkage_micp_*/model.lp and request.pkl removed
 
 
 @pytest.mark.parametrize(("minimize", "objectives", "kept"), [

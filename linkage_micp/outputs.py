@@ -1,0 +1,148 @@
+"""Output files and directories written whole or not at all, and one writer per directory.
+
+A run that fails or is interrupted must not leave a half-written file, nor a previous run's
+``linkage.json`` beside its new ``report.json``; two runs into one directory must not mix their
+files. Three tools do that:
+
+* :func:`atomic_path` -- a temporary file next to the target, renamed over it (``os.replace``)
+  only when writing succeeded; it keeps the target's suffix, so writers that choose the format
+  from the name (matplotlib) write the right one.
+* :func:`atomic_directory` -- a temporary directory next to the target, renamed into place only
+  on success; a previous output directory is replaced as a whole. A directory holding anything
+  but previous outputs is refused (so ``--out .`` cannot wipe a project).
+* :func:`reserve` -- an exclusive, non-blocking ``fcntl.flock`` on ``.NAME.lock`` beside the
+  directory, held from before the search until the files are in place; a second run into the
+  same directory gets :class:`~linkage_micp.errors.OutputBusyError` at once. The lock is
+  re-entrant within one process. The lock file stays (removing it would race with a waiting
+  run); it is empty and hidden.
+
+Example::
+
+    with reserve("result"):          # before the long computation: fail fast
+        answer = compute()
+        with atomic_directory("result") as tmp:
+            (tmp / "report.json").write_text(answer)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from .errors import OptionsError, OutputBusyError
+
+__all__ = ["RESULT_FILES", "is_result_entry", "check_directory", "reserve", "atomic_path", "atomic_directory"]
+
+RESULT_FILES = frozenset({"report.json", "linkage.json", "figure.png", "animation.gif", "verification.json"})
+"""Names :meth:`linkage_micp.synthesis.SynthesisResult.save` writes (also in ``1/``, ``2/``, ...)."""
+
+_HELD: dict[Path, tuple[int, int]] = {}
+"""Locks this process holds: directory -> (file descriptor, depth)."""
+
+
+def is_result_entry(entry: Path) -> bool:
+    """True for a file of :data:`RESULT_FILES` or a numbered folder holding only such files."""
+    if entry.is_dir() and not entry.is_symlink():
+        return entry.name.isdigit() and all(is_result_entry(e) for e in entry.iterdir())
+    return entry.name in RESULT_FILES
+
+
+def check_directory(path: str | Path, replaceable: Callable[[Path], bool] = is_result_entry) -> Path:
+    """``path`` resolved, or an OptionsError when it cannot become an output directory: it is a
+    file, an ancestor is a file, the nearest existing ancestor is not writable, or it already
+    holds entries ``replaceable`` does not accept."""
+    path = Path(path).resolve()
+    if path.exists() and not path.is_dir():
+        raise OptionsError(f"output directory {str(path)!r} is an existing file; give a directory path")
+    if path.is_dir():
+        foreign = sorted(e.name for e in path.iterdir() if not replaceable(e))
+        if foreign:
+            raise OptionsError(f"output directory {str(path)!r} holds files no run wrote ({', '.join(foreign[:3])}"
+                               f"{', ...' if len(foreign) > 3 else ''}); give a new or empty directory")
+    existing = next(p for p in (path, *path.parents) if p.exists())
+    if not existing.is_dir():
+        raise OptionsError(f"cannot create output directory {str(path)!r}: {str(existing)!r} is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise OptionsError(f"cannot create output directory {str(path)!r}: {str(existing)!r} is not writable; "
+                           "give a directory you can write to")
+    return path
+
+
+@contextlib.contextmanager
+def reserve(path: str | Path, replaceable: Callable[[Path], bool] = is_result_entry) -> Iterator[Path]:
+    """Check ``path`` (:func:`check_directory`), create its parent, and hold the lock
+    ``parent/.NAME.lock`` for the block; yields the resolved path.
+
+    Raises OutputBusyError when another process holds the lock."""
+    path = check_directory(path, replaceable)
+    if path in _HELD:
+        fd, depth = _HELD[path]
+        _HELD[path] = (fd, depth + 1)
+    else:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        lock = path.parent / f".{path.name}.lock"
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise OutputBusyError(f"another run is writing to {str(path)!r} (it holds {str(lock)!r}); "
+                                  "wait for it to finish or give another output directory") from None
+        _HELD[path] = (fd, 1)
+    try:
+        yield path
+    finally:
+        fd, depth = _HELD.pop(path)
+        if depth > 1:
+            _HELD[path] = (fd, depth - 1)
+        else:
+            os.close(fd)   # releases the flock
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` (same suffix) for the block to write; renamed over
+    ``path`` when the block succeeds, removed when it raises."""
+    path = Path(path)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def atomic_directory(path: str | Path, replaceable: Callable[[Path], bool] = is_result_entry) -> Iterator[Path]:
+    """A temporary directory beside ``path`` for the block to fill; on success it replaces
+    ``path`` (a previous output directory is removed), on failure it is removed and ``path``
+    is left as it was. Holds :func:`reserve` throughout."""
+    with reserve(path, replaceable) as path:
+        tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.tmp-"))
+        try:
+            yield tmp
+            os.chmod(tmp, 0o777 & ~_umask())
+            old = None
+            if path.exists():
+                old = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.old-"))
+                os.replace(path, old)
+            os.replace(tmp, path)
+            if old is not None:
+                shutil.rmtree(old)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _umask() -> int:
+    """The process's umask (read by setting and restoring it)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
