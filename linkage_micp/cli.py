@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import logging
 import math
 import signal
 import sys
@@ -445,6 +446,9 @@ class _Signals:
         first = self.received is None
         self.received = self.received or signal.Signals(number).name
         if first and not self.defer:
+            # Pyomo logs an exception that interrupts a model's construction as an ERROR (several
+            # lines) before it propagates; once stopping, its log says nothing the user needs.
+            logging.getLogger("pyomo").setLevel(logging.CRITICAL)
             raise Interrupted(self.received)
 
     @contextlib.contextmanager
@@ -455,11 +459,13 @@ class _Signals:
             yield self
             return
         previous = {number: signal.signal(number, self) for number in (signal.SIGINT, signal.SIGTERM)}
+        level = logging.getLogger("pyomo").level
         try:
             yield self
         finally:
             for number, handler in previous.items():
                 signal.signal(number, handler)
+            logging.getLogger("pyomo").setLevel(level)
 
     @contextlib.contextmanager
     def deferred(self):

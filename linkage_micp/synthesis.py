@@ -241,7 +241,8 @@ class SynthesisResult:
                          f"min transmission angle {math.degrees(v.transmission_angle):.1f} deg")
         elif self.infeasible:
             named = "; ".join(repr(c) for c in self.conflict or ()) or "none"
-            lines.append(f"infeasible: no linkage of the MICP's class meets the design constraints; "
+            within = "the MICP's class" if self.rounds else f"at most {self.settings['max_nodes']} nodes (no topology)"
+            lines.append(f"infeasible: no linkage of {within} meets the design constraints; "
                          f"{'irreducible' if self.conflict_minimal else 'proven'} conflicting set: {named}")
         else:
             lines.append("no verified linkage found")

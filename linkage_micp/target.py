@@ -93,7 +93,7 @@ def read_target(text: str, min_rows: int = MIN_ROWS) -> np.ndarray:
     """
     try:
         rows = [(n, row) for n, row in enumerate(csv.reader(io.StringIO(text.lstrip("\ufeff"))), start=1) if row]
-    except csv.Error as exc:   # a NUL byte, a field over the csv module's size limit
+    except csv.Error as exc:   # a field over the csv module's size limit (131072 characters)
         raise TargetCurveError(f"not a CSV text file ({exc}); give a text file with header 'x,y'") from None
     if not rows or tuple(cell.strip() for cell in rows[0][1]) != HEADER:
         got = ",".join(rows[0][1]) if rows else "an empty file"

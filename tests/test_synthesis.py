@@ -94,8 +94,8 @@ def test_cli_synth_writes_its_files_and_exit_codes(target, tmp_path, capsys):
     for name in ("linkage.json", "report.json", "figure.png", "animation.gif"):
         assert (out / name).exists()
     assert "verified linkage" in capsys.readouterr().out
-    assert main(["synth", str(csv), "--max-nodes", "2", "--out", str(out)]) == 1
-    assert "max_nodes" in capsys.readouterr().err
+    assert main(["synth", str(csv), "--max-nodes", "2", "--out", str(out)]) == 2
+    assert "--max-nodes" in capsys.readouterr().err
     broken = tmp_path / "bad.csv"
     broken.write_text("x,y\n1,2\n3,nan\n")
     assert main(["synth", str(broken), "--max-nodes", "4", "--out", str(out)]) == 1
