@@ -162,13 +162,14 @@ def test_figure_names_matplotlib_or_gif_cannot_write(tmp_path, files, command, o
     assert list(tmp_path.glob(f"{Path(out).stem}*")) == []
 
 
-@pytest.mark.parametrize(("make", "word"), [
-    (lambda out: out.write_text("not a directory"), "is an existing file"),
-    (lambda out: (out.mkdir(), (out / "notes.txt").write_text("mine")), "notes.txt"),
+@pytest.mark.parametrize(("out", "make", "word"), [
+    ("out", lambda path: path.write_text("not a directory"), "is an existing file"),
+    ("out", lambda path: (path.mkdir(), (path / "notes.txt").write_text("mine")), "notes.txt"),
+    ("file/out", lambda path: path.parent.write_text("not a directory"), "is a file"),
 ])
-def test_synth_out_that_cannot_be_an_output_directory(tmp_path, files, make, word):
-    make(tmp_path / "out")
-    done = _cli(tmp_path, "synth", str(files["target"]), "--max-nodes", "4", "--out", "out")
+def test_synth_out_that_cannot_be_an_output_directory(tmp_path, files, out, make, word):
+    make(tmp_path / out)
+    done = _cli(tmp_path, "synth", str(files["target"]), "--max-nodes", "4", "--out", out)
     _assert_refused(done, 1, word)
     assert "incumbent" not in done.stderr   # refused before the search started
 
