@@ -321,3 +321,33 @@ def test_atomic_save_leaves_one_file_with_the_usual_permissions(tmp_path):
     assert Linkage.load(path) == four_bar()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fb.json", "plain"]
     assert path.stat().st_mode == (tmp_path / "plain").stat().st_mode
+
+
+# -- in-process: the atomic directory and a notebook's Ctrl-C ------------------------------------
+def test_a_failed_write_leaves_the_previous_directory_as_it_was(tmp_path):
+    from linkage_micp.outputs import atomic_directory
+
+    out = tmp_path / "out"
+    with atomic_directory(out) as tmp:
+        (tmp / "report.json").write_text("first")
+    with pytest.raises(RuntimeError, match="disk full"), atomic_directory(out) as tmp:
+        (tmp / "report.json").write_text("second")
+        raise RuntimeError("disk full")
+    assert [p.name for p in out.iterdir()] == ["report.json"] and (out / "report.json").read_text() == "first"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out"]
+
+
+def test_keyboard_interrupt_in_synthesize_returns_the_verified_candidates_so_far():
+    from linkage_micp.synthesis import synthesize
+
+    def interrupt_after_the_first_verification(stage, info):
+        if stage == "verify" and not seen:
+            seen.append(info)
+            raise KeyboardInterrupt
+
+    seen: list = []
+    target = simulate(four_bar(), 8).end_effector_path
+    result = synthesize(target, max_nodes=4, time_limit=30, progress=interrupt_after_the_first_verification)
+    assert result.interrupted == "SIGINT" and result.ok and len(result.candidates) == 1
+    assert result.rounds == [] and result.to_dict()["interrupted"] == "SIGINT"
+    assert result.summary().startswith("interrupted by SIGINT")
