@@ -20,7 +20,8 @@ parent streams) and writes pickled messages on the original stdout, flushed one 
 - ``("error", text)`` if the solve raised.
 
 Because incumbents are streamed as they are found, the parent keeps the best one even when it
-has to kill this process.
+has to kill this process. The parent holds the write end of this process's stdin and never writes
+to it: when it closes (the parent ended without killing this process) this process exits.
 
 A MIP start that gives every column is first handed to the solver as it is (integer columns
 rounded) and checked by the solver's own test: SCIP's ``checkSol`` then ``addSol``, for HiGHS the
@@ -45,6 +46,7 @@ import math
 import os
 import pickle
 import sys
+import threading
 import time
 import traceback
 
@@ -579,8 +581,16 @@ def run(request: dict, stream) -> None:
     reporter.send("done", result)
 
 
+def exit_with_parent() -> None:
+    """Thread body: end this process as soon as stdin, a pipe from the parent, closes: the parent
+    died (even by SIGKILL) or gave up on the solve before it could kill this process."""
+    sys.stdin.buffer.read()
+    os._exit(1)
+
+
 def main() -> None:
-    """Entry point: redirect C-level stdout to stderr, then solve the request."""
+    """Entry point: watch the parent, redirect C-level stdout to stderr, then solve the request."""
+    threading.Thread(target=exit_with_parent, daemon=True).start()
     stream = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)
     sys.stdout = sys.stderr

@@ -253,7 +253,7 @@ def _watch(request_path: Path, time_limit: float, log: Callable[[str], None] | N
     stream = _Stream()
     proc = subprocess.Popen(
         [sys.executable, "-P", str(_WORKER), str(request_path)],
-        stdin=subprocess.DEVNULL,
+        stdin=subprocess.PIPE,   # never written: the child exits when it closes (we died)
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         start_new_session=True,
@@ -298,6 +298,7 @@ def _watch(request_path: Path, time_limit: float, log: Callable[[str], None] | N
         for reader in readers:
             if reader.is_alive():
                 reader.join(timeout=_EXIT_SECONDS)
+        proc.stdin.close()
         proc.stdout.close()
         proc.stderr.close()
     return stream

@@ -210,6 +210,14 @@ def _children(pid: int) -> list[int]:
     return [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
 
 
+def _alive(pid: int) -> bool:
+    """The process exists and is not a zombie (an orphan's reaper may be slow)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
 def _wait_for_child(run: subprocess.Popen) -> list[int]:
     """The solver process the run started (polled; the MICP stage has begun)."""
     while run.poll() is None:
@@ -235,7 +243,7 @@ def _assert_interrupted(tmp_path: Path, out: str, err: str, name: str, kids: lis
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert report["interrupted"] == name
     time.sleep(2.0)
-    assert [k for k in kids if Path(f"/proc/{k}").exists()] == []
+    assert [k for k in kids if _alive(k)] == []
     assert _leftovers(tmp_path) == []
     return report
 
@@ -268,6 +276,21 @@ def test_signal_during_the_micp_kills_the_solver_and_keeps_the_verified_linkage(
     report = _assert_interrupted(tmp_path, out, err, signal.Signals(number).name, kids)
     assert report["ok"] is True and report["verification"]["valid"] is True   # the verified incumbent kept
     assert len(Linkage.load(tmp_path / "out" / "linkage.json").nodes) == 5
+
+
+def test_the_solver_worker_exits_when_its_parent_goes(tmp_path):
+    from linkage_micp.solve import _WORKER
+
+    request = tmp_path / "request.pkl"
+    os.mkfifo(request)   # nobody writes it: the worker waits on it, silent (no broken pipe to end it)
+    worker = subprocess.Popen([sys.executable, "-P", str(_WORKER), str(request)], stdin=subprocess.PIPE,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker.stdin.close()   # what the parent's death does
+    try:
+        assert worker.wait(timeout=10) == 1
+    finally:
+        worker.kill()
+        worker.wait()
 
 
 # -- the readers on generated malformed input ------------------------------------------------------
