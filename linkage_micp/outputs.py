@@ -53,10 +53,14 @@ def is_result_entry(entry: Path) -> bool:
 
 
 def check_directory(path: str | Path, replaceable: Callable[[Path], bool] = is_result_entry) -> Path:
-    """``path`` resolved, or an OptionsError when it cannot become an output directory: it is a
-    file, an ancestor is a file, the nearest existing ancestor is not writable, or it already
-    holds entries ``replaceable`` does not accept."""
+    """``path`` resolved, or an OptionsError when it cannot become an output directory: it is the
+    current directory or holds it, it is a file, an ancestor is a file, the nearest existing
+    ancestor is not writable, or it already holds entries ``replaceable`` does not accept."""
     path = Path(path).resolve()
+    here = Path.cwd().resolve()
+    if path == here or path in here.parents:   # replacing it would leave us (and the shell) in a deleted one
+        raise OptionsError(f"output directory {str(path)!r} is the current directory or holds it; "
+                           "give a subdirectory such as 'result'")
     if path.exists() and not path.is_dir():
         raise OptionsError(f"output directory {str(path)!r} is an existing file; give a directory path")
     if path.is_dir():

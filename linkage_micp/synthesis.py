@@ -744,13 +744,15 @@ def synthesize(
     search: the solver process is killed and its files removed, and the result holds the
     candidates verified so far, its :attr:`~SynthesisResult.interrupted` naming the signal.
     """
+    from .enumeration import MAX_ENUMERATED_NODES
     from .model import MICPOptions
     from .solve import SOLVERS
 
     points = check_target(target)
     weight = MICPOptions().weight if weight is None else weight
-    if int(max_nodes) != max_nodes or max_nodes < 3:
-        raise OptionsError(f"max_nodes must be an integer >= 3 (motor, fixed pivot, end effector), got {max_nodes!r}")
+    if int(max_nodes) != max_nodes or not 3 <= max_nodes <= MAX_ENUMERATED_NODES:
+        raise OptionsError(f"max_nodes must be an integer from 3 (motor, fixed pivot, end effector) to "
+                           f"{MAX_ENUMERATED_NODES} (the incumbent engine enumerates topologies), got {max_nodes!r}")
     if solver not in SOLVERS:
         raise OptionsError(f"solver must be one of {SOLVERS}, got {solver!r}")
     if not (isinstance(time_limit, (int, float)) and time_limit > 0):

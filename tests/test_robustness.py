@@ -166,6 +166,7 @@ def test_figure_names_matplotlib_or_gif_cannot_write(tmp_path, files, command, o
     ("out", lambda path: path.write_text("not a directory"), "is an existing file"),
     ("out", lambda path: (path.mkdir(), (path / "notes.txt").write_text("mine")), "notes.txt"),
     ("file/out", lambda path: path.parent.write_text("not a directory"), "is a file"),
+    (".", lambda path: None, "the current directory"),
 ])
 def test_synth_out_that_cannot_be_an_output_directory(tmp_path, files, out, make, word):
     make(tmp_path / out)
