@@ -262,7 +262,8 @@ def test_signal_during_the_incumbent_stage_and_a_concurrent_run(tmp_path, files,
         run.kill()
         run.wait()
     report = _assert_interrupted(tmp_path, out, err, signal.Signals(number).name, [])
-    assert "micp_solve" not in report["stage_times"]
+    assert "incumbent" not in report["stage_times"] and report["ok"] is False   # stopped inside the search
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["report.json"]
 
 
 @pytest.mark.parametrize("number", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
