@@ -52,7 +52,7 @@ DEFAULT_THREADS = 1
 multidimensional knapsack, a 3 x 20 market split) HiGHS took 2.8-4.4 s with one thread and
 3.8-4.3 s with two, so one thread: no slower, and it leaves the second core to other work."""
 
-STATUSES = ("optimal", "time_limit", "no_incumbent", "infeasible", "unbounded", "error")
+STATUSES = ("optimal", "time_limit", "stalled", "no_incumbent", "infeasible", "unbounded", "error")
 """Values of :attr:`SolveResult.status`."""
 
 _MODULES = {"highs": "highspy", "scip": "pyscipopt", "gurobi": "gurobipy"}
@@ -67,7 +67,8 @@ class SolveResult:
     """Outcome of :func:`solve`.
 
     ``status`` is one of :data:`STATUSES`: ``"optimal"`` (within ``mip_gap``), ``"time_limit"``
-    (stopped with an incumbent), ``"no_incumbent"`` (stopped before any feasible solution),
+    (stopped with an incumbent), ``"stalled"`` (stopped with an incumbent because neither it nor
+    the bound improved for ``stall`` seconds), ``"no_incumbent"`` (stopped before any feasible solution),
     ``"infeasible"``, ``"unbounded"`` or ``"error"`` (``message`` says what failed).
     ``gap`` is ``|objective - bound| / max(|objective|, 1e-9)`` (``inf`` without incumbent or
     bound). ``history`` holds ``(time, objective, bound)`` triples, in seconds since the solver
@@ -108,6 +109,8 @@ class _Stream:
     done_at: float = math.inf
     error: str | None = None
     killed: bool = False
+    stalled: bool = False
+    improved_at: float | None = None
     interrupted: KeyboardInterrupt | None = None
     returncode: int | None = None
     log_tail: deque = field(default_factory=lambda: deque(maxlen=_LOG_TAIL))
@@ -120,9 +123,11 @@ class _Stream:
         elif kind == "incumbent":
             _, t, self.objective, self.values, self.nodes = message
             self.history.append((t, self.objective, self.bound))
+            self.improved_at = time.monotonic()
         elif kind == "bound":
             _, t, self.bound, self.nodes = message
             self.history.append((t, self.objective, self.bound))
+            self.improved_at = time.monotonic()
         elif kind == "start":
             _, self.start_accepted, self.start_message = message
         elif kind == "done":
@@ -248,8 +253,17 @@ def _read_log(pipe, sink: queue.Queue) -> None:
     sink.put(("eof",))
 
 
-def _watch(request_path: Path, time_limit: float, log: Callable[[str], None] | None) -> _Stream:
-    """Run the worker on `request_path`, kill it after the grace margin, return what it sent."""
+def _stalled(stream: _Stream, stall: float | None) -> bool:
+    """True when branch-and-bound has run (a bound was reported) and neither the incumbent nor
+    the bound has improved for ``stall`` seconds."""
+    return stall is not None and stream.bound is not None and stream.done is None \
+        and time.monotonic() - stream.improved_at > stall
+
+
+def _watch(request_path: Path, time_limit: float, log: Callable[[str], None] | None,
+           stall: float | None = None) -> _Stream:
+    """Run the worker on `request_path`, kill it after the grace margin (or once it has
+    :func:`_stalled`), return what it sent."""
     stream = _Stream()
     proc = subprocess.Popen(
         [sys.executable, "-P", str(_WORKER), str(request_path)],
@@ -275,6 +289,10 @@ def _watch(request_path: Path, time_limit: float, log: Callable[[str], None] | N
             if remaining <= 0 and not stream.killed:
                 proc.kill()
                 stream.killed = True
+            elif not stream.killed and _stalled(stream, stall):
+                proc.kill()
+                stream.killed = stream.stalled = True
+                deadline = time.monotonic()
             if remaining <= -_EXIT_SECONDS:
                 break
             try:
@@ -304,7 +322,7 @@ def _watch(request_path: Path, time_limit: float, log: Callable[[str], None] | N
     return stream
 
 
-def _outcome(stream: _Stream, solver: str, time_limit: float) -> tuple[str, str]:
+def _outcome(stream: _Stream, solver: str, time_limit: float, stall: float | None = None) -> tuple[str, str]:
     """Status and message of a finished or killed worker."""
     has = stream.objective is not None
     done = stream.done
@@ -320,6 +338,9 @@ def _outcome(stream: _Stream, solver: str, time_limit: float) -> tuple[str, str]
                 "unbounded: bound every variable, or raise time_limit"
             )
         return code, message
+    if stream.stalled:
+        return "stalled", (f"stopped after neither the {solver} incumbent nor its bound improved for "
+                           f"{stall:g} s; the result is the best incumbent it reported")
     if stream.killed:
         return (
             "time_limit" if has else "no_incumbent",
@@ -348,6 +369,7 @@ def solve(
     log: bool | Callable[[str], None] = False,
     warmstart: bool = False,
     threads: int | None = None,
+    stall: float | None = None,
 ) -> SolveResult:
     """Solve `model` with `solver` in a child process under a hard watchdog.
 
@@ -368,6 +390,10 @@ def solve(
             a tenth (polish) or a quarter (completion) of the time limit. ``start_accepted`` is True when the start (as
             given or completed) is the solver's first incumbent; ``message`` says which.
         threads: solver threads (default :data:`DEFAULT_THREADS`); SCIP always uses one.
+        stall: seconds (or None: no such stop) after which, once branch-and-bound has reported a
+            bound, a solve whose incumbent and bound have both stopped improving is ended with
+            status ``"stalled"`` (a bound that has not moved for a while rarely moves later:
+            the time is better spent elsewhere).
 
     Returns:
         A :class:`SolveResult`. When it is ``ok``, the incumbent's values are loaded into the
@@ -384,6 +410,8 @@ def solve(
     """
     started = time.perf_counter()
     _check_options(solver, time_limit, mip_gap, threads, log)
+    if stall is not None and not (isinstance(stall, (int, float)) and stall > 0):
+        raise OptionsError(f"solve: stall must be a positive number of seconds or None, got {stall!r}")
     _check_available(solver)
     if solver == "highs":
         _check_linear(model)
@@ -406,8 +434,8 @@ def solve(
         }
         request_path = Path(tmp) / "request.pkl"
         request_path.write_bytes(pickle.dumps(request))
-        stream = _watch(request_path, float(time_limit), _log_sink(log))
-    status, message = _outcome(stream, solver, float(time_limit))
+        stream = _watch(request_path, float(time_limit), _log_sink(log), stall)
+    status, message = _outcome(stream, solver, float(time_limit), stall)
     objective = stream.objective
     if objective is not None and stream.names is not None:
         for name, value in zip(stream.names, stream.values):

@@ -60,6 +60,13 @@ the dense cycle (between samples) still clears the minimum."""
 RESERVE = 4.0
 """Seconds kept back from the MICP for extracting, refining and verifying its answer."""
 
+MICP_STALL = (15.0, 0.25)
+"""A MICP round stops once neither its incumbent nor its bound has improved for
+``max(15 s, 0.25 * its budget)`` (:func:`~linkage_micp.solve.solve`'s ``stall``): measured on
+the five-node target of ``benchmarks/micp_scaling.py --diagnose``, a bound that has stalled at
+``4 w`` does not move in the next 240-300 s, and an exact answer found by the incumbent engine
+should not wait out the whole time limit for a proof that does not come."""
+
 MICP_LEAST = 3.0
 """Fewest seconds of branch-and-bound worth building the MICP for; with less left after the
 incumbent stage the MICP is skipped and the report says so."""
@@ -616,7 +623,7 @@ def _micp(run: _Run, overrides: Mapping[str, Any], cut_rounds: int, tolerance: f
                                 if _form(c.linkage) not in returned), None)
             accepted_start = _write_start(model, run.constraints, alternative)
         result = solve(model, solver=s["solver"], time_limit=budget, mip_gap=s["mip_gap"],
-                       warmstart=bool(accepted_start))
+                       warmstart=bool(accepted_start), stall=max(MICP_STALL[0], MICP_STALL[1] * budget))
         run.timed("micp_solve", result.wall_time)
         record = dict(round=number, status=result.status, objective=result.objective, bound=result.bound,
                       gap=result.gap, wall_time=result.wall_time, nodes=result.nodes,

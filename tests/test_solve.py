@@ -530,3 +530,31 @@ def test_unreadable_model_file_is_an_error_status(monkeypatch, solver):
     result = solve(tiny_integer_model(), solver, time_limit=5)
     assert result.status == "error" and not result.ok
     assert "worker raised" in result.message
+
+
+@pytest.mark.slow
+def test_a_stalled_branch_and_bound_stops_with_its_incumbent():
+    """The five-node target's MICP keeps its bound at 4w for minutes (micp_scaling --diagnose):
+    with ``stall`` the solve ends once nothing improves for that long, keeping the start."""
+    from linkage_micp.extract import set_start
+    from linkage_micp.model import MICPOptions, build_model
+    from linkage_micp.references import compact_five_node
+    from linkage_micp.kinematics import simulate
+
+    linkage = compact_five_node()
+    model = build_model(simulate(linkage, 10).end_effector_path, MICPOptions(max_nodes=5))
+    assert set_start(model, linkage)
+    result = solve(model, solver="highs", time_limit=300, warmstart=True, stall=3.0)
+    assert result.status == "stalled" and result.ok and "did not" not in result.message
+    assert "improved for 3 s" in result.message
+    assert result.gap > 0.1        # not proven: the stop is the stall's, not the gap's
+    last_improvement = max(t for t, _, _ in result.history)
+    assert result.wall_time >= last_improvement + 3.0
+
+
+def test_stall_must_be_positive():
+    model = pyo.ConcreteModel()
+    model.x = pyo.Var(bounds=(0, 1))
+    model.o = pyo.Objective(expr=model.x)
+    with pytest.raises(OptionsError, match="stall must be a positive number"):
+        solve(model, stall=0)
