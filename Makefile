@@ -10,7 +10,7 @@ BIN := $(VENV)/bin
 LOCK := constraints.txt
 EXTRAS := dev
 
-.PHONY: demo test test-latest lock clean
+.PHONY: demo test test-latest lock clean browser
 
 $(BIN)/.installed: pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -20,10 +20,19 @@ $(BIN)/.installed: pyproject.toml $(LOCK)
 demo: $(BIN)/.installed
 	$(BIN)/python -m linkage_micp.demo --out demo-out
 
-test: $(BIN)/.installed
+test: $(BIN)/.installed browser
 	$(BIN)/python -m pytest -q
 
-test-latest:
+# The viewer's browser test drives Debian's Chromium (tests/test_viewer.py); installed here when
+# missing and this is root on a Debian machine, else that one test is skipped (outside CI).
+browser:
+	@if [ ! -x /usr/bin/chromium ]; then \
+	    if [ "$$(id -u)" -eq 0 ] && command -v apt-get >/dev/null; then \
+	        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
+	    else echo "note: no /usr/bin/chromium (apt-get install chromium): the viewer's browser test will be skipped"; fi; \
+	fi
+
+test-latest: browser
 	$(PYTHON) -m venv .venv-latest
 	.venv-latest/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[$(EXTRAS)]'
 	.venv-latest/bin/python -m pip freeze --exclude-editable > .venv-latest/versions.txt
