@@ -32,6 +32,7 @@ from .linkage import FIXED, Linkage
 if TYPE_CHECKING:
     from matplotlib.artist import Artist
     from matplotlib.axes import Axes
+    from matplotlib.transforms import Bbox
 
 __all__ = ["draw_linkage", "save_figure", "animate"]
 
@@ -44,6 +45,10 @@ _FAIL = "#e3242b"
 _FAINT = "#7f8c8d"
 _PLATE = "#d6dbdf"
 _MAX_TARGET_LABELS = 12
+_INSET_BELOW = 0.3  # an inset zooms on the curve when its box is below this fraction of the drawing's
+# joint-label offsets (points): the eight directions, near then far, up-right first
+_LABEL_OFFSETS = [(r * dx, r * dy) for r in (5.0, 13.0)
+                  for dx, dy in ((1, 1), (-1, 1), (1, -1), (-1, -1), (1, 0), (-1, 0), (0, 1), (0, -1))]
 _PATH_ZORDER, _ROD_ZORDER, _JOINT_ZORDER = 2, 4, 5
 
 
@@ -79,13 +84,19 @@ def _size(low: np.ndarray, high: np.ndarray) -> float:
     return float(np.max(high - low))
 
 
-def _new_axes(low: np.ndarray, high: np.ndarray, height: float = 6.0, dpi: float = 100) -> Axes:
-    """A fresh Agg figure shaped like the box ``[low, high]``."""
+def _new_axes(low: np.ndarray, high: np.ndarray, dpi: float = 100) -> Axes:
+    """A fresh Agg figure shaped like the box ``[low, high]``, with room for title and legend.
+
+    The drawing area follows the box's aspect ratio within 4.2-10.8 in wide and 3-7.2 in high,
+    so a very wide or very tall mechanism gets a wide or tall figure, not a band of white.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    ratio = float(np.clip((high[0] - low[0]) / max(high[1] - low[1], 1e-12), 0.6, 1.8))
-    fig = Figure(figsize=(height * ratio + 0.6, height), dpi=dpi, layout="constrained")
+    ratio = float((high[0] - low[0]) / max(high[1] - low[1], 1e-12))
+    width = float(np.clip(6.0 * ratio, 4.2, 10.8))
+    height = float(np.clip(width / ratio, 3.0, 7.2))
+    fig = Figure(figsize=(width + 0.6, height + 0.9), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
     return fig.add_subplot()
 
@@ -183,8 +194,9 @@ def _draw_path(ax: Axes, path: np.ndarray, size: float, closed: bool) -> None:
                     arrowprops={"arrowstyle": "-|>", "color": _PATH, "lw": 1.8, "mutation_scale": 14})
 
 
-def _draw_target(ax: Axes, target: np.ndarray, size: float, reached: np.ndarray | None) -> None:
-    """Target points, numbered lightly; whiskers to ``reached`` (``E(t_d)``) when given."""
+def _draw_target(ax: Axes, target: np.ndarray, reached: np.ndarray | None,
+                 numbered: bool = True) -> None:
+    """Target points, numbered lightly (``numbered``); whiskers to ``reached`` (``E(t_d)``) when given."""
     from matplotlib.collections import LineCollection
 
     if reached is not None:
@@ -195,17 +207,19 @@ def _draw_target(ax: Axes, target: np.ndarray, size: float, reached: np.ndarray 
                 label=r"end effector at $t_d = 2\pi d/T$")
     ax.plot(target[:, 0], target[:, 1], "o", markersize=5, markerfacecolor="white", markeredgecolor=_TARGET,
             markeredgewidth=1.3, zorder=_PATH_ZORDER + 2, label=f"target ({len(target)} points)")
+    if not numbered:
+        return
     centroid = target.mean(axis=0)
     step = max(1, math.ceil(len(target) / _MAX_TARGET_LABELS))
     for d in range(0, len(target), step):
         away = target[d] - centroid
-        away = away / max(float(np.hypot(*away)), 1e-12) * 0.035 * size
-        ax.annotate(str(d), target[d] + away, fontsize=7, color=_TARGET, alpha=0.75, ha="center",
-                    va="center", zorder=_PATH_ZORDER + 2)
+        away = away / max(float(np.hypot(*away)), 1e-12) * 9.0  # points, away from the curve's centre
+        ax.annotate(str(d), target[d], xytext=away, textcoords="offset points", fontsize=7, color=_TARGET,
+                    alpha=0.75, ha="center", va="center", zorder=_PATH_ZORDER + 2)
 
 
 # -- the moving part --------------------------------------------------------------------------
-def _draw_pose(ax: Axes, linkage: Linkage, pose: np.ndarray, size: float, labels: bool) -> list[Artist]:
+def _draw_pose(ax: Axes, linkage: Linkage, pose: np.ndarray, size: float) -> list[Artist]:
     """Rods, crank rod and joints at one crank angle; ``pose`` is ``(N, 2)``, NaN where unplaced.
 
     Returns the artists so an animation can remove them before drawing the next frame.
@@ -233,14 +247,6 @@ def _draw_pose(ax: Axes, linkage: Linkage, pose: np.ndarray, size: float, labels
     if placed[effector]:
         artists += ax.plot(*pose[effector], "o", markersize=7.5, markerfacecolor=_PATH, markeredgecolor=_ROD,
                            markeredgewidth=1.2, zorder=_JOINT_ZORDER + 1)
-    if labels:
-        from matplotlib.patheffects import withStroke
-
-        halo = [withStroke(linewidth=2.5, foreground="white")]
-        offset = 0.022 * size
-        for i in np.flatnonzero(placed):
-            artists.append(ax.annotate(linkage.nodes[i].id, pose[i] + offset, fontsize=8, color=_ROD,
-                                       zorder=_JOINT_ZORDER + 1, path_effects=halo))
     failing = _failing_node(linkage, pose)
     if failing is not None:
         node = linkage.nodes[failing]
@@ -257,7 +263,7 @@ def _mark_last_assembled(ax: Axes, linkage: Linkage, sim: Simulation, size: floa
     if failure is None or failure.angle_index == 0:
         return
     last = failure.angle_index - 1
-    ghost = _draw_pose(ax, linkage, sim.positions[last], size, labels=False)
+    ghost = _draw_pose(ax, linkage, sim.positions[last], size)
     for artist in ghost:
         artist.set_alpha(0.22)
     x, y = sim.positions[last, linkage.index(failure.node)]
@@ -266,12 +272,153 @@ def _mark_last_assembled(ax: Axes, linkage: Linkage, sim: Simulation, size: floa
             label=f"{failure.node} at the last assembled angle, t = {degrees:.1f}\N{DEGREE SIGN}")
 
 
+# -- layout: legend, joint labels, inset -----------------------------------------------------
 def _legend(ax: Axes) -> None:
-    """One row of legend entries under the axes, clear of the drawing."""
+    """The legend under the axes, in as many columns (at most 3) as fit in the figure's width.
+
+    Under constrained layout the space it takes is reserved, so it is never clipped.
+    """
     handles, names = ax.get_legend_handles_labels()
-    if handles:
-        ax.legend(handles, names, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=min(3, len(handles)),
-                  fontsize=7.5, frameon=False)
+    if not handles:
+        return
+    width = ax.figure.bbox.width
+    for ncol in range(min(3, len(handles)), 0, -1):
+        legend = ax.legend(handles, names, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=ncol,
+                           fontsize=7.5, frameon=False)
+        if legend.get_window_extent().width <= 0.96 * width:
+            return
+
+
+def _overlap(a: Bbox, b: Bbox) -> float:
+    """Area (square pixels) of the intersection of two display boxes."""
+    dx = min(a.x1, b.x1) - max(a.x0, b.x0)
+    dy = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return max(dx, 0.0) * max(dy, 0.0)
+
+
+def _outside(box: Bbox, frame: Bbox) -> float:
+    """Area of ``box`` that lies outside ``frame``."""
+    return box.width * box.height - _overlap(box, frame)
+
+
+def _label_joints(ax: Axes, linkage: Linkage, pose: np.ndarray, avoid: list[Bbox]) -> list[Artist]:
+    """Name every placed joint, each label at the offset where it covers the least.
+
+    Candidates are eight directions at two distances (points); a label is scored by how much it
+    covers the joints, the labels already placed, ``avoid`` (display boxes: target numbers, an
+    inset) and the outside of the axes, and the first candidate of least score is kept. Needs the
+    figure's layout done (:meth:`~matplotlib.figure.Figure.draw_without_rendering`): extents are
+    measured in display units. The labels stay out of the layout, so placing them moves nothing.
+    """
+    from matplotlib.patheffects import withStroke
+    from matplotlib.transforms import Bbox
+
+    placed = np.flatnonzero(np.all(np.isfinite(pose), axis=1))
+    points = ax.transData.transform(np.vstack([pose[placed], linkage.motor.center]))
+    radius = 5.0 * ax.figure.dpi / 72  # a joint marker's radius, pixels
+    taken = [Bbox.from_extents(x - radius, y - radius, x + radius, y + radius) for x, y in points]
+    taken += avoid
+    frame = ax.get_window_extent()
+    halo = [withStroke(linewidth=2.5, foreground="white")]
+    labels: list[Artist] = []
+    for i in placed:
+        label = ax.annotate(linkage.nodes[i].id, pose[i], xytext=(0, 0), textcoords="offset points", fontsize=8,
+                            color=_ROD, zorder=_JOINT_ZORDER + 1, path_effects=halo, annotation_clip=False)
+        label.set_in_layout(False)
+        best = None
+        for dx, dy in _LABEL_OFFSETS:
+            label.xyann = (dx, dy)
+            label.set_horizontalalignment("left" if dx > 0 else "right" if dx < 0 else "center")
+            label.set_verticalalignment("bottom" if dy > 0 else "top" if dy < 0 else "center")
+            box = label.get_window_extent()
+            score = sum(_overlap(box, other) for other in taken) + 10 * _outside(box, frame)
+            if best is None or score < best[0]:
+                best = (score, (dx, dy), label.get_horizontalalignment(), label.get_verticalalignment(), box)
+            if score == 0:
+                break
+        _, label.xyann, ha, va, box = best
+        label.set_horizontalalignment(ha)
+        label.set_verticalalignment(va)
+        taken.append(box)
+        labels.append(label)
+    return labels
+
+
+def _curve_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Corners of ``points`` (finite, ``(n, 2)``) with a 20 % margin (the inset's view, room for numbers)."""
+    low, high = points.min(axis=0), points.max(axis=0)
+    margin = 0.2 * max(float(np.max(high - low)), 1e-9)
+    return low - margin, high + margin
+
+
+def _inset_bounds(ax: Axes, motion: np.ndarray, curve: np.ndarray) -> list[float]:
+    """``[x, y, w, h]`` (axes fraction) of a square inset in the corner that hides least.
+
+    The inset's side is 42 % of the axes' shorter side; a corner's cost is how many points of the
+    motion (every node over the cycle) and of the curve it would cover, the curve counting most.
+    """
+    frame = ax.get_window_extent()
+    side = 0.42 * min(frame.width, frame.height)
+    w, h = side / frame.width, side / frame.height
+    pad = 0.02
+    fractions = {name: ax.transAxes.inverted().transform(ax.transData.transform(p))
+                 for name, p in (("motion", motion), ("curve", curve))}
+
+    def cost(x: float, y: float) -> float:
+        def inside(p: np.ndarray) -> int:
+            return int(np.sum((p[:, 0] > x) & (p[:, 0] < x + w) & (p[:, 1] > y) & (p[:, 1] < y + h)))
+        return inside(fractions["motion"]) + 100 * inside(fractions["curve"])
+
+    corners = [(x, y) for y in (1 - pad - h, pad) for x in (1 - pad - w, pad)]
+    x, y = min(corners, key=lambda c: cost(*c))
+    return [x, y, w, h]
+
+
+def _draw_inset(ax: Axes, sim: Simulation, closed: bool | None, target: np.ndarray | None,
+                reached: np.ndarray | None) -> Axes:
+    """An inset zoomed on the end-effector path (unless ``closed`` is None) and the target.
+
+    ``ax.indicate_inset_zoom`` frames the zoomed region in the main drawing and links it to the inset.
+    """
+    path = sim.end_effector_path
+    curve = _curve(sim, target, closed is not None)
+    low, high = _curve_box(curve)
+    motion = sim.positions.reshape(-1, 2)
+    inset = ax.inset_axes(_inset_bounds(ax, motion[np.all(np.isfinite(motion), axis=1)], curve),
+                          zorder=_JOINT_ZORDER + 3)
+    inset.set_in_layout(False)
+    centre, half = (low + high) / 2, _size(low, high) / 2  # a square view for a square inset
+    inset.set_xlim(centre[0] - half, centre[0] + half)
+    inset.set_ylim(centre[1] - half, centre[1] + half)
+    inset.set_aspect("equal", adjustable="box")
+    inset.set_xticks([])
+    inset.set_yticks([])
+    inset.set_facecolor("white")
+    for spine in inset.spines.values():
+        spine.set_color(_FAINT)
+    size = _size(low, high)
+    if closed is not None:
+        _draw_path(inset, path, size, closed=closed)
+    if target is not None:
+        _draw_target(inset, target, reached)
+    ax.indicate_inset_zoom(inset, edgecolor=_FAINT, alpha=0.8)
+    return inset
+
+
+def _curve(sim: Simulation, target: np.ndarray | None, with_path: bool) -> np.ndarray | None:
+    """The finite points of the drawn curve: the end-effector path (``with_path``) and the target."""
+    parts = ([sim.end_effector_path] if with_path else []) + ([] if target is None else [target])
+    if not parts:
+        return None
+    points = np.vstack(parts)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    return points if len(points) else None
+
+
+def _needs_inset(low: np.ndarray, high: np.ndarray, curve: np.ndarray) -> bool:
+    """True when the curve (path and target) is much smaller than the whole drawing."""
+    curve_low, curve_high = _curve_box(curve)
+    return _size(curve_low, curve_high) < _INSET_BELOW * _size(low, high)
 
 
 def _title(text: str | None, lock: str | None) -> str:
@@ -308,19 +455,28 @@ def draw_linkage(
         ax = _new_axes(low, high)
     _style_axes(ax, low, high)
     _draw_frame(ax, linkage, size)
+    curve = _curve(sim, points, show_path)
+    zoom = curve is not None and _needs_inset(low, high, curve)
     if show_path:
         _draw_path(ax, sim.end_effector_path, size, closed=check.assembles)
+    reached = None if points is None else simulate(linkage, crank_angles(len(points))).end_effector_path
     if points is not None:
-        reached = simulate(linkage, crank_angles(len(points))).end_effector_path
-        _draw_target(ax, points, size, reached)
+        _draw_target(ax, points, reached, numbered=not zoom)
     _mark_last_assembled(ax, linkage, check, size)
     pose = simulate(linkage, [t]).positions[0]
-    _draw_pose(ax, linkage, pose, size, labels)
+    _draw_pose(ax, linkage, pose, size)
     full_title = _title(title, _lock_message(check))
     if full_title:
-        ax.set_title(full_title, fontsize=10, color=_FAIL if check.failure else "black")
+        ax.set_title(full_title, fontsize=10, color=_FAIL if check.failure else "black", wrap=True)
     if show_path or points is not None:
         _legend(ax)
+    ax.figure.draw_without_rendering()  # the layout, so that what follows is placed by its extent
+    avoid = [text.get_window_extent() for text in ax.texts]
+    if zoom:
+        inset = _draw_inset(ax, sim, check.assembles if show_path else None, points, reached)
+        avoid.append(inset.get_window_extent())
+    if labels:
+        _label_joints(ax, linkage, pose, avoid)
     return ax
 
 
@@ -371,7 +527,7 @@ def animate(
     _style_axes(ax, low, high)
     _draw_frame(ax, linkage, size)
     if points is not None:
-        _draw_target(ax, points, size, reached=None)
+        _draw_target(ax, points, reached=None)
     check = _dense(linkage, dense)
     full_title = _title(title, _lock_message(check))
     if full_title:
@@ -383,12 +539,15 @@ def animate(
     canvas = ax.figure.canvas
     canvas.draw()  # the static parts once; each frame blits the moving artists onto a copy of them
     background = canvas.copy_from_bbox(ax.figure.bbox)
+    avoid = [text.get_window_extent() for text in ax.texts]
     images = []
     for frame in range(frames):
         k = frame * substeps
         traced.set_data(path[: k + 1, 0], path[: k + 1, 1])
         clock.set_text(f"t = {math.degrees(dense.angles[k]):5.1f}\N{DEGREE SIGN}")
-        artists = _draw_pose(ax, linkage, dense.positions[k], size, labels)
+        artists = _draw_pose(ax, linkage, dense.positions[k], size)
+        if labels:
+            artists += _label_joints(ax, linkage, dense.positions[k], avoid)
         canvas.restore_region(background)
         for artist in sorted([traced, *artists, clock], key=lambda a: a.get_zorder()):
             ax.draw_artist(artist)

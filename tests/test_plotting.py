@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.patches import Circle
+from matplotlib.text import Text
 from PIL import Image
 
 from linkage_micp.errors import OptionsError, TargetCurveError
@@ -29,6 +30,34 @@ LOCKED = Linkage(
         Node("n2", "fixed", position=(3.0, 0.0)),
         Node("n3", "movable", parents=("n1", "n2"), lengths=(2.0, 1.5), orientation=1),
         Node("n4", "movable", parents=("n1", "n3"), lengths=(1.5, 1.2), orientation=-1),
+    ),
+    end_effector="n4",
+)
+
+
+def _slender(wide: bool) -> Linkage:
+    """A mechanism 13 units tall (or, mirrored in y = x, wide) and 3 across, its curve 2 across."""
+    at = (lambda x, y: (y, x)) if wide else (lambda x, y: (x, y))
+    return Linkage(
+        Motor((0.0, 0.0), 1.0),
+        (
+            Node("n1", "motor"),
+            Node("n2", "fixed", position=at(0.5, 12.0)),
+            Node("n3", "movable", parents=("n1", "n2"), lengths=(12.0, 1.2), orientation=1),
+            Node("n4", "movable", parents=("n1", "n3"), lengths=(6.5, 6.5), orientation=-1),
+        ),
+        end_effector="n4",
+    )
+
+
+# n2 is 0.11 from the motor node at t = 0 in a drawing 8 across: labels at one offset would collide.
+CROWDED = Linkage(
+    Motor((0.0, 0.0), 1.0),
+    (
+        Node("n1", "motor"),
+        Node("n2", "fixed", position=(1.1, 0.05)),
+        Node("n3", "movable", parents=("n1", "n2"), lengths=(3.0, 3.0), orientation=1),
+        Node("n4", "movable", parents=("n1", "n3"), lengths=(4.0, 4.0), orientation=-1),
     ),
     end_effector="n4",
 )
@@ -134,3 +163,73 @@ def test_importing_plotting_does_not_import_matplotlib():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "False"
+
+
+def _drawn_texts(fig) -> list[Text]:
+    """Every non-empty visible text of ``fig``, tick labels only where their tick is in view."""
+    stale = set()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            low, high = sorted(axis.get_view_interval())
+            stale |= {id(tick.label1) for tick in axis.get_major_ticks() + axis.get_minor_ticks()
+                      if not low - 1e-9 <= tick.get_loc() <= high + 1e-9}
+    return [t for t in fig.findobj(Text) if t.get_visible() and t.get_text() and id(t) not in stale]
+
+
+def _overlap_area(a, b) -> float:
+    return max(0.0, min(a.x1, b.x1) - max(a.x0, b.x0)) * max(0.0, min(a.y1, b.y1) - max(a.y0, b.y0))
+
+
+def _joint_label_boxes(ax, linkage):
+    ids = set(linkage.ids)
+    return [t.get_window_extent() for t in ax.texts if t.get_text() in ids]
+
+
+@pytest.mark.parametrize("linkage", [_slender(wide=False), _slender(wide=True), CROWDED, jansen()],
+                         ids=["tall", "wide", "crowded", "jansen"])
+def test_no_text_is_clipped_and_joint_labels_do_not_overlap(linkage):
+    target = simulate(linkage, 12).end_effector_path + 0.05
+    ax = draw_linkage(linkage, target=target, title="a title that names the mechanism and its error")
+    fig = ax.figure
+    fig.draw_without_rendering()
+    frame = fig.bbox
+    texts = _drawn_texts(fig)
+    assert any(t.get_text() == "target (12 points)" for t in texts)  # the legend is among them
+    for text in texts:
+        box = text.get_window_extent()
+        assert frame.x0 - 0.5 <= box.x0 and box.x1 <= frame.x1 + 0.5, text.get_text()
+        assert frame.y0 - 0.5 <= box.y0 and box.y1 <= frame.y1 + 0.5, text.get_text()
+    boxes = _joint_label_boxes(ax, linkage)
+    assert len(boxes) == len(linkage.nodes)
+    for i, a in enumerate(boxes):
+        for b in boxes[:i]:
+            assert _overlap_area(a, b) == 0.0
+
+
+def test_figure_follows_the_mechanism_aspect():
+    tall = draw_linkage(_slender(wide=False)).figure.get_size_inches()
+    wide = draw_linkage(_slender(wide=True)).figure.get_size_inches()
+    assert tall[1] > 1.4 * tall[0] and wide[0] > 2 * wide[1]
+
+
+def test_inset_zooms_on_a_small_curve():
+    linkage = _slender(wide=False)
+    target = simulate(linkage, 12).end_effector_path + 0.05
+    ax = draw_linkage(linkage, target=target)
+    (inset,) = ax.child_axes
+    (x0, x1), (y0, y1) = inset.get_xlim(), inset.get_ylim()
+    assert x0 < target[:, 0].min() and target[:, 0].max() < x1 and y0 < target[:, 1].min() and target[:, 1].max() < y1
+    assert x1 - x0 < 0.4 * np.ptp(ax.get_ylim())  # zoomed: the mechanism is 13 tall, the view 2-3 across
+    assert {t.get_text() for t in inset.texts} >= {"0", "11"}  # the numbers are where they can be read
+    assert not any(t.get_text() == "0" for t in ax.texts)
+    assert ax.figure.bbox.contains(*inset.get_window_extent().p0)
+
+
+def test_no_inset_when_the_curve_is_as_large_as_the_mechanism():
+    assert draw_linkage(FOUR_BAR, target=_target()).child_axes == []
+
+
+def test_animation_with_joint_labels_writes_every_frame(tmp_path):
+    path = animate(CROWDED, tmp_path / "crowded.gif", frames=2, labels=True)
+    with Image.open(path) as image:
+        assert image.n_frames == 2
