@@ -20,3 +20,9 @@ test: $(BIN)/.installed
 
 clean:
 	rm -rf $(VENV) demo-out .pytest_cache
+
+# the documentation site in site/: tutorials executed, API reference from the docstrings, strict
+.PHONY: docs
+docs: $(BIN)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[docs]'
+	NO_MKDOCS_2_WARNING=1 $(BIN)/python -m mkdocs build --strict

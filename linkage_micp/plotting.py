@@ -274,14 +274,18 @@ def _mark_last_assembled(ax: Axes, linkage: Linkage, sim: Simulation, size: floa
 
 # -- layout: legend, joint labels, inset -----------------------------------------------------
 def _legend(ax: Axes) -> None:
-    """The legend under the axes, in as many columns (at most 3) as fit in the figure's width.
+    """The legend under the axes, in as many columns (at most 3) as fit in the axes' column.
 
-    Under constrained layout the space it takes is reserved, so it is never clipped.
+    The column is the figure's width over the axes' share of its subplot grid (all of it for a
+    lone axes), so neighbours' legends do not collide. Under constrained layout the space the
+    legend takes is reserved, so it is never clipped.
     """
     handles, names = ax.get_legend_handles_labels()
     if not handles:
         return
-    width = ax.figure.bbox.width
+    spec = ax.get_subplotspec()
+    share = 1.0 if spec is None else len(spec.colspan) / spec.get_gridspec().ncols
+    width = share * ax.figure.bbox.width
     for ncol in range(min(3, len(handles)), 0, -1):
         legend = ax.legend(handles, names, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=ncol,
                            fontsize=7.5, frameon=False)
