@@ -22,45 +22,29 @@ from format_example import FORMAT_EXAMPLE
 
 FOUR_BAR = Linkage.from_dict(FORMAT_EXAMPLE)
 
-# n3's rods (2.0 + 1.5) cannot reach across the crank-to-pivot distance near t = pi.
-LOCKED = Linkage(
-    Motor((0.0, 0.0), 1.0),
-    (
-        Node("n1", "motor"),
-        Node("n2", "fixed", position=(3.0, 0.0)),
-        Node("n3", "movable", parents=("n1", "n2"), lengths=(2.0, 1.5), orientation=1),
-        Node("n4", "movable", parents=("n1", "n3"), lengths=(1.5, 1.2), orientation=-1),
-    ),
-    end_effector="n4",
-)
-
-
-def _slender(wide: bool) -> Linkage:
-    """A mechanism 13 units tall (or, mirrored in y = x, wide) and 3 across, its curve 2 across."""
-    at = (lambda x, y: (y, x)) if wide else (lambda x, y: (x, y))
+def _two_dyads(pivot, n3_lengths, n4_lengths) -> Linkage:
+    """Crank of radius 1 at the origin, fixed pivot n2 at ``pivot``, n3 on (n1, n2), n4 on (n1, n3)."""
     return Linkage(
         Motor((0.0, 0.0), 1.0),
         (
             Node("n1", "motor"),
-            Node("n2", "fixed", position=at(0.5, 12.0)),
-            Node("n3", "movable", parents=("n1", "n2"), lengths=(12.0, 1.2), orientation=1),
-            Node("n4", "movable", parents=("n1", "n3"), lengths=(6.5, 6.5), orientation=-1),
+            Node("n2", "fixed", position=pivot),
+            Node("n3", "movable", parents=("n1", "n2"), lengths=n3_lengths, orientation=1),
+            Node("n4", "movable", parents=("n1", "n3"), lengths=n4_lengths, orientation=-1),
         ),
         end_effector="n4",
     )
 
 
+# n3's rods (2.0 + 1.5) cannot reach across the crank-to-pivot distance near t = pi.
+LOCKED = _two_dyads((3.0, 0.0), (2.0, 1.5), (1.5, 1.2))
 # n2 is 0.11 from the motor node at t = 0 in a drawing 8 across: labels at one offset would collide.
-CROWDED = Linkage(
-    Motor((0.0, 0.0), 1.0),
-    (
-        Node("n1", "motor"),
-        Node("n2", "fixed", position=(1.1, 0.05)),
-        Node("n3", "movable", parents=("n1", "n2"), lengths=(3.0, 3.0), orientation=1),
-        Node("n4", "movable", parents=("n1", "n3"), lengths=(4.0, 4.0), orientation=-1),
-    ),
-    end_effector="n4",
-)
+CROWDED = _two_dyads((1.1, 0.05), (3.0, 3.0), (4.0, 4.0))
+
+
+def _slender(wide: bool) -> Linkage:
+    """A mechanism 13 units tall (or, mirrored in y = x, wide) and 3 across, its curve 2 across."""
+    return _two_dyads((12.0, 0.5) if wide else (0.5, 12.0), (12.0, 1.2), (6.5, 6.5))
 
 
 def _target(T: int = 12) -> np.ndarray:
