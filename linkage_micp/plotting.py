@@ -8,6 +8,13 @@ arrow for the direction of travel. A target curve (``T`` rows, row ``d`` due at 
 thin whisker to where the end effector actually is at ``t_d``: the correspondence behind the
 trajectory error.
 
+Figures read well whatever the mechanism's shape: the figure follows the drawing's aspect ratio,
+the legend sits under the axes in as many columns as fit (constrained layout reserves its room),
+each joint label goes where it covers least (eight directions, two distances, scored against the
+joints, the other labels, the target numbers and the axes' edge), and when the curve is much
+smaller than the mechanism an inset zooms on it (``Axes.inset_axes`` in the corner that hides
+least, linked by ``indicate_inset_zoom``), with the target numbers drawn there.
+
 A mechanism that locks is drawn as far as it assembles: where the drawn pose fails, the failing
 node's two rod circles are drawn in red (they do not meet); the last assembled pose before the
 lock is ghosted with the failing node crossed out; the title says ``locks at t = ... (node ...)``.
@@ -219,7 +226,7 @@ def _draw_target(ax: Axes, target: np.ndarray, reached: np.ndarray | None,
 
 
 # -- the moving part --------------------------------------------------------------------------
-def _draw_pose(ax: Axes, linkage: Linkage, pose: np.ndarray, size: float) -> list[Artist]:
+def _draw_pose(ax: Axes, linkage: Linkage, pose: np.ndarray) -> list[Artist]:
     """Rods, crank rod and joints at one crank angle; ``pose`` is ``(N, 2)``, NaN where unplaced.
 
     Returns the artists so an animation can remove them before drawing the next frame.
@@ -257,13 +264,13 @@ def _draw_pose(ax: Axes, linkage: Linkage, pose: np.ndarray, size: float) -> lis
     return artists
 
 
-def _mark_last_assembled(ax: Axes, linkage: Linkage, sim: Simulation, size: float) -> None:
+def _mark_last_assembled(ax: Axes, linkage: Linkage, sim: Simulation) -> None:
     """Ghost the last pose before the mechanism locks and cross out the node that fails next."""
     failure = sim.failure
     if failure is None or failure.angle_index == 0:
         return
     last = failure.angle_index - 1
-    ghost = _draw_pose(ax, linkage, sim.positions[last], size)
+    ghost = _draw_pose(ax, linkage, sim.positions[last])
     for artist in ghost:
         artist.set_alpha(0.22)
     x, y = sim.positions[last, linkage.index(failure.node)]
@@ -391,7 +398,8 @@ def _draw_inset(ax: Axes, sim: Simulation, closed: bool | None, target: np.ndarr
     inset = ax.inset_axes(_inset_bounds(ax, motion[np.all(np.isfinite(motion), axis=1)], curve),
                           zorder=_JOINT_ZORDER + 3)
     inset.set_in_layout(False)
-    centre, half = (low + high) / 2, _size(low, high) / 2  # a square view for a square inset
+    size = _size(low, high)
+    centre, half = (low + high) / 2, size / 2  # a square view for a square inset
     inset.set_xlim(centre[0] - half, centre[0] + half)
     inset.set_ylim(centre[1] - half, centre[1] + half)
     inset.set_aspect("equal", adjustable="box")
@@ -400,7 +408,6 @@ def _draw_inset(ax: Axes, sim: Simulation, closed: bool | None, target: np.ndarr
     inset.set_facecolor("white")
     for spine in inset.spines.values():
         spine.set_color(_FAINT)
-    size = _size(low, high)
     if closed is not None:
         _draw_path(inset, path, size, closed=closed)
     if target is not None:
@@ -447,8 +454,11 @@ def draw_linkage(
     ``target`` (``(T, 2)``) is drawn as numbered points, each joined to the end effector's position
     at its sample time ``t_d = 2*pi*d/T``. The path is simulated at ``path_steps`` crank angles;
     a linkage that locks (checked at ``DENSE_STEPS`` crank angles) gets the failure drawn and
-    ``locks at t = ... (node ...)`` in the title.
-    Without ``ax`` a new figure (Agg canvas) is made.
+    ``locks at t = ... (node ...)`` in the title. When the path and target span less than
+    ``_INSET_BELOW`` (0.3) of the drawing, an inset (``ax.child_axes[0]``) zooms on them.
+    Without ``ax`` a new figure (Agg canvas, constrained layout) is made, shaped like the drawing.
+    Joint labels are placed by their extents, so the figure's layout is run
+    (``draw_without_rendering``) before they are added.
     """
     points = _target_points(target)
     sim = simulate(linkage, path_steps)
@@ -466,9 +476,9 @@ def draw_linkage(
     reached = None if points is None else simulate(linkage, crank_angles(len(points))).end_effector_path
     if points is not None:
         _draw_target(ax, points, reached, numbered=not zoom)
-    _mark_last_assembled(ax, linkage, check, size)
+    _mark_last_assembled(ax, linkage, check)
     pose = simulate(linkage, [t]).positions[0]
-    _draw_pose(ax, linkage, pose, size)
+    _draw_pose(ax, linkage, pose)
     full_title = _title(title, _lock_message(check))
     if full_title:
         ax.set_title(full_title, fontsize=10, color=_FAIL if check.failure else "black", wrap=True)
@@ -549,7 +559,7 @@ def animate(
         k = frame * substeps
         traced.set_data(path[: k + 1, 0], path[: k + 1, 1])
         clock.set_text(f"t = {math.degrees(dense.angles[k]):5.1f}\N{DEGREE SIGN}")
-        artists = _draw_pose(ax, linkage, dense.positions[k], size)
+        artists = _draw_pose(ax, linkage, dense.positions[k])
         if labels:
             artists += _label_joints(ax, linkage, dense.positions[k], avoid)
         canvas.restore_region(background)
