@@ -81,19 +81,18 @@ print("valid:", check.valid, "| reasons:", check.reasons)
 print("crank centre:", np.round(result.linkage.motor.center, 2))
 
 # %% [markdown]
-# Drawn with the plate and the housing (the axes `draw_linkage` returns are ordinary matplotlib
-# axes):
+# Drawn with the plate (dashed green) and the housing (red): the axes `draw_linkage` returns are
+# ordinary matplotlib axes, so the regions are two patches and wider limits.
 
 # %%
 from IPython.display import Image
 from matplotlib.patches import Polygon
 
 ax = lm.draw_linkage(result.linkage, target=target, title="on the plate, clear of the housing")
-ax.add_patch(Polygon(plate, fill=False, edgecolor="#27ae60", linewidth=1.5, linestyle="--", label="plate"))
-ax.add_patch(Polygon(housing, facecolor="#e74c3c", alpha=0.2, edgecolor="#c0392b", label="housing"))
-ax.update_datalim(plate)
-ax.autoscale_view()
-ax.legend(loc="upper left", fontsize=8)
+ax.add_patch(Polygon(plate, fill=False, edgecolor="#27ae60", linewidth=1.5, linestyle="--"))
+ax.add_patch(Polygon(housing, facecolor="#e74c3c", alpha=0.2, edgecolor="#c0392b"))
+ax.set_xlim(1080.0, 1420.0)
+ax.set_ylim(-420.0, -80.0)
 ax.figure.savefig("constrained.png", dpi=110)
 Image(filename="constrained.png")
 

@@ -91,10 +91,9 @@ print("bound without anchor cuts:", plain.bound, "| gap", round(plain.gap, 3))
 # %% [markdown]
 # ## A certificate with a gap
 #
-# A measured curve is not traced exactly by any linkage, and within a time limit the MICP may
-# stop before it closes the gap. Here: the same four-bar's curve with half a millimetre of
-# noise, with 3 seconds for the incumbent engine and the rest for the MICP (the pipeline keeps
-# about 10 seconds in reserve for refining and verifying the MICP's answer).
+# A measured curve is not traced exactly by any linkage. Here: the same four-bar's curve with
+# half a millimetre of noise, with 3 seconds for the incumbent engine and the rest for the MICP
+# (the pipeline keeps about 10 seconds in reserve for refining and verifying the MICP's answers).
 
 # %%
 import numpy as np
@@ -102,31 +101,46 @@ import numpy as np
 rng = np.random.default_rng(7)
 noisy = target + rng.normal(0.0, 0.5, target.shape)
 short = lm.synthesize(noisy, max_nodes=4, time_limit=TIME_LIMIT, incumbent_time=3.0)
-last = short.rounds[-1]
-print("status of the last MICP round:", last.status)
+for r in short.rounds:
+    print(f"round {r.round}: {r.status}, objective {r.objective}, bound {r.bound}, {r.wall_time:.1f} s")
 print("verified objective:", short.best.objective, "| bound:", short.bound, "| gap:", round(short.gap, 3))
 
 # %% [markdown]
+# The gap between the verified objective and the bound has two possible sources, and the
+# rounds' statuses say which:
+#
+# - a round stopped by its time limit (`time_limit`) had not finished its search: a longer run
+#   can raise the bound;
+# - a round that ended `optimal` found the relaxation's optimum: the gap left is the
+#   relaxation's own, whose rods may stretch by the stated tolerance between samples (half a
+#   millimetre of noise is about what a 0.5 % stretch of rods 100 to 150 mm long absorbs).
+#
+# `result.bound` is the first round's bound. Later rounds of the verify-and-cut loop search the
+# class less the topologies returned or cut before them, so they cannot raise it; their bounds
+# are lower bounds for every other topology.
+#
 # The verified linkage is real whatever the gap: it was re-simulated over the dense cycle. The
 # gap says how much better a linkage of the class *might* be: the best one scores at least the
-# bound, and at most the verified objective. `time_limit` wall time only stops the search;
-# a longer run can only raise the bound and lower the objective.
+# bound, and at most the verified objective. Wall time only stops the search; a longer run can
+# only raise the bound and lower the objective.
 #
-# The history of a round, `(time, objective, bound)` per improvement of either, shows where the
-# time went:
+# The history of the first round, `(time, objective, bound)` per improvement of either, shows
+# where the time went:
 
 # %%
 from IPython.display import Image
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-history = np.array([[t, np.nan if o is None else o, np.nan if b is None else b] for t, o, b in last.history])
+first = short.rounds[0]
+history = np.array([[t, np.nan if o is None else o, np.nan if b is None else b] for t, o, b in first.history])
 fig = Figure(figsize=(6.5, 3.2), layout="constrained")
 FigureCanvasAgg(fig)
 ax = fig.add_subplot()
 ax.step(history[:, 0], history[:, 1], where="post", color="#1f6fb2", label="objective of the incumbent")
 ax.step(history[:, 0], history[:, 2], where="post", color="#c0392b", label="bound")
 ax.set_xlabel("seconds in the solver")
+ax.set_yscale("log")
 ax.set_ylabel("objective (normalized)")
 ax.legend(fontsize=8)
 fig.savefig("bounds.png", dpi=110)
