@@ -70,9 +70,9 @@ result = lm.synthesize(target, max_nodes=4, time_limit=TIME_LIMIT, incumbent_tim
 print(result.summary())
 
 # %% [markdown]
-# Every candidate the pipeline considered was checked against the rules; a rejected one says
-# which rule it broke. The returned linkage passes them all, over the dense cycle (3600 crank
-# angles), which `verify` confirms on its own:
+# Every candidate the pipeline considered was checked against the rules (one that breaks a rule
+# is listed as `REJECTED` with the rule it broke). The returned linkage passes them all, over
+# the dense cycle (3600 crank angles), which `verify` confirms on its own:
 
 # %%
 assert result.ok
@@ -102,8 +102,8 @@ Image(filename="constrained.png")
 # `SizeLimits(nodes=..., rods=...)` takes an exact count or a `(low, high)` pair. Rods are the
 # crank plus two per movable node. The incumbent engine fits only the topologies it admits and
 # the MICP gets `low <= sum_i U_i <= high`. Asking for exactly five nodes on a curve a four-bar
-# traces makes the pipeline find a five-node linkage (at least as good, since the fifth node can
-# be placed where it does no harm):
+# traces makes the pipeline return a five-node linkage (here with `micp=False`, the incumbent
+# engine alone):
 
 # %%
 from linkage_micp.constraints import SizeLimits

@@ -42,8 +42,9 @@ print(target.shape, "| box", target.min(axis=0).round(1), "to", target.max(axis=
 # Three answers of up to five nodes, from the incumbent engine alone (`micp=False`): it fits
 # every canonical topology and keeps going after the first exact fit, refining every
 # alternative. With the MICP on (the default), every further round cuts the topologies already
-# returned (no-good cuts, `linkage_micp.cuts`) and proves the best remaining one; that takes
-# minutes at five nodes.
+# returned (no-good cuts, `linkage_micp.cuts`) and searches for the best remaining one; at five
+# nodes that takes longer (building this target's five-node MICP alone took 12 s when this page
+# was written).
 
 # %%
 several = lm.synthesize(target, max_nodes=5, micp=False, time_limit=TIME_LIMIT, solutions=3)
