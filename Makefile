@@ -9,6 +9,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 LOCK := constraints.txt
 EXTRAS := dev
+LOCK_EXTRAS := dev,docs,cad,dask
 
 .PHONY: demo test test-latest lock clean browser
 
@@ -41,9 +42,15 @@ test-latest: browser
 lock:
 	rm -rf .venv-lock
 	$(PYTHON) -m venv .venv-lock
-	.venv-lock/bin/python -m pip install --quiet -e '.[$(EXTRAS)]'
+	.venv-lock/bin/python -m pip install --quiet -e '.[$(LOCK_EXTRAS)]'
 	.venv-lock/bin/python -m pip freeze --exclude-editable > $(LOCK)
 	rm -rf .venv-lock
 
 clean:
-	rm -rf $(VENV) .venv-latest .venv-lock demo-out .pytest_cache
+	rm -rf $(VENV) .venv-latest .venv-lock demo-out .pytest_cache site
+
+# the documentation site in site/: tutorials executed, API reference from the docstrings, strict
+.PHONY: docs
+docs: $(BIN)/.installed
+	$(BIN)/python -m pip install --quiet -c $(LOCK) -e '.[docs]'
+	NO_MKDOCS_2_WARNING=1 $(BIN)/python -m mkdocs build --strict
