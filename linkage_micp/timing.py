@@ -341,7 +341,8 @@ def match_timing(linkage: Linkage, target: ArrayLike, *, closed: bool = True, de
     angles = steps * (2 * math.pi / n)
     if np.isfinite(grid).all():
         angles = _polish(linkage, target, angles, 2 * math.pi / n)
-        angles = angles - 2 * math.pi * math.floor(angles[0] / (2 * math.pi))
+        first = angles[0] % (2 * math.pi)
+        angles = angles - angles[0] + (first if first < 2 * math.pi else 0.0)
     samples = simulate(linkage, angles)
     errors = np.linalg.norm(samples.end_effector_path - target, axis=1)
     if np.isnan(errors).any():
