@@ -32,6 +32,21 @@ Model names (for ``extra`` callbacks; every quantity is in normalized units, a u
 - ``m.scale``, ``m.offset[k]`` the normalization; ``m.target[d, k]`` the normalized target;
 - constraints ``m.crank_step``, ``m.crank_radius``, ``m.rod_length``, ``m.fixed_pivot``,
   ``m.transmission``, ``m.residual``; objective ``m.error``.
+
+Free timing (``timing="free"``, ``docs/timing.md``): the rows are ordered points and the crank
+angles ``t_0 <= ... <= t_{T-1} <= t_0 + 2*pi`` are variables too. The Ipopt bridge takes
+quadratic expressions only, so the turn ``phi_d = t_d - t_0`` from sample 0 is written by its
+half angle, a unit vector ``(a_d, b_d) = (cos(phi_d/2), sin(phi_d/2))`` with ``b_d >= 0``
+(``phi_d`` in ``[0, 2*pi]``), the rotation by its double-angle formulas, and the order as
+``a_d <= a_{d-1}`` (``cos`` decreases on ``[0, pi]``), all exact:
+
+- ``a_d^2 + b_d^2 = 1``, ``C_d = a_d^2 - b_d^2``, ``S_d = 2 a_d b_d`` (``cos phi_d``, ``sin phi_d``);
+- ``N_m^d - c = R(direction * phi_d) (N_m^0 - c)``, bilinear in ``(C_d, S_d)`` and ``N_m^0 - c``;
+- ``a_d <= a_{d-1}`` for ``d >= 2``.
+
+Names: ``m.LATER`` samples ``1..T-1``; ``m.half[d, k]`` (``a_d``, ``b_d``), ``m.turn[d, k]``
+(``C_d``, ``S_d``); parameter ``m.direction``; constraints ``m.half_unit``, ``m.turn_angle``,
+``m.crank_pin``, ``m.crank_order`` (instead of ``m.crank_step``).
 """
 
 from __future__ import annotations
@@ -45,10 +60,11 @@ import pyomo.environ as pe
 from numpy.typing import ArrayLike
 
 from .errors import OptionsError
-from .kinematics import TrajectoryError, simulate, trajectory_error
+from .kinematics import TrajectoryError, crank_angles, simulate, trajectory_error
 from .linkage import FIXED, Linkage
 from .nlp import NLPResult, solve_nlp
 from .target import Normalization, check_target, normalize
+from .timing import MatchedTiming, check_timing, match_timing
 
 __all__ = ["refine", "RefineResult", "build_refine_model", "DEFAULT_REFINE_IPOPT_OPTIONS"]
 
@@ -77,8 +93,10 @@ class RefineResult:
     ``nlp``: the Ipopt run (objective and violations in normalized units). ``objective``: Ipopt's
     objective in the caller's units (``nlp.objective * scale**2``). ``error_before`` /
     ``error_after``: ``trajectory_error(...).sum_sq`` of the input and of the refined linkage,
-    exactly re-simulated at the target's samples (``inf`` where one does not assemble).
-    ``verification``: the refined linkage's full :class:`TrajectoryError` (dense cycle).
+    exactly re-simulated at the target's samples (``inf`` where one does not assemble); with
+    ``timing="free"``, ``match_timing(...).sum_sq``, at the matched angles.
+    ``verification``: the refined linkage's full :class:`TrajectoryError` (dense cycle), or its
+    :class:`~linkage_micp.timing.MatchedTiming` with free timing.
     ``success``: Ipopt converged and the refined linkage assembles over the whole dense cycle.
     ``model``: the solved Pyomo model (names in the module docstring).
     """
@@ -88,7 +106,7 @@ class RefineResult:
     objective: float
     error_before: float
     error_after: float
-    verification: TrajectoryError
+    verification: TrajectoryError | MatchedTiming
     success: bool
     model: pe.ConcreteModel = field(compare=False, repr=False)
 
@@ -110,6 +128,37 @@ def _crank_step_rule(m, d, k):
 def _crank_radius_rule(m):
     """``|N_m^0 - c|^2 = r^2``."""
     return sum((m.N[pe.value(m.motor_node), 0, k] - m.c[k]) ** 2 for k in m.XY) == m.r**2
+
+
+def _half_unit_rule(m, d):
+    """``a_d^2 + b_d^2 = 1``: the half turn from sample 0 is a unit vector."""
+    return m.half[d, 0] ** 2 + m.half[d, 1] ** 2 == 1.0
+
+
+def _turn_angle_rule(m, d, k):
+    """``C_d = a_d^2 - b_d^2``, ``S_d = 2 a_d b_d``: the turn ``phi_d`` from its half angle."""
+    a, b = m.half[d, 0], m.half[d, 1]
+    return m.turn[d, k] == (a * a - b * b if k == 0 else 2.0 * a * b)
+
+
+def _half_bounds(m, d, k):
+    """``a_d`` in ``[-1, 1]``, ``b_d`` in ``[0, 1]`` (half angles in ``[0, pi]``)."""
+    return (-1.0, 1.0) if k == 0 else (0.0, 1.0)
+
+
+def _crank_pin_rule(m, d, k):
+    """``N_m^d - c = R(direction * phi_d) (N_m^0 - c)``."""
+    mo = pe.value(m.motor_node)
+    u, v = m.N[mo, 0, 0] - m.c[0], m.N[mo, 0, 1] - m.c[1]
+    cos, sin = m.turn[d, 0], m.direction * m.turn[d, 1]
+    return m.N[mo, d, k] - m.c[k] == (cos * u - sin * v if k == 0 else sin * u + cos * v)
+
+
+def _crank_order_rule(m, d):
+    """``a_d <= a_{d-1}``: the half angles, so the crank angles, do not decrease."""
+    if d == m.LATER.first():
+        return pe.Constraint.Skip
+    return m.half[d, 0] <= m.half[d - 1, 0]
 
 
 def _rod_length_rule(m, p, i, d):
@@ -148,11 +197,13 @@ def build_refine_model(
     min_transmission_angle: float,
     box: float | None,
     min_length: float,
+    timing: str = "timed",
 ) -> pe.ConcreteModel:
     """The Eq. NLP model for ``linkage``'s topology and a normalized ``target`` ``(T, 2)``.
 
     ``linkage`` must already be in normalized units; its geometry sets ``m.motor_node``,
     ``m.step`` (``direction * 2*pi/T``) and the orientations, not the variables' values.
+    ``timing="free"`` replaces the fixed crank steps by ordered angle variables (module docstring).
     ``box`` bounds every coordinate of ``m.N`` and ``m.c`` to ``[-box, box]``; ``min_length``
     is the lower bound of ``m.r`` and ``m.L``.
     """
@@ -184,7 +235,10 @@ def build_refine_model(
     m.L = pe.Var(m.ROD, bounds=(min_length, None))
     m.e = pe.Var(m.D, m.XY)
 
-    m.crank_step = pe.Constraint(m.D, m.XY, rule=_crank_step_rule)
+    if check_timing(timing) == "timed":
+        m.crank_step = pe.Constraint(m.D, m.XY, rule=_crank_step_rule)
+    else:
+        _add_free_crank(m, linkage.motor.direction)
     m.crank_radius = pe.Constraint(rule=_crank_radius_rule)
     m.rod_length = pe.Constraint(m.ROD, m.D, rule=_rod_length_rule)
     m.fixed_pivot = pe.Constraint(m.FIXED, m.D, m.XY, rule=_fixed_pivot_rule)
@@ -194,13 +248,37 @@ def build_refine_model(
     return m
 
 
-def _initial_positions(linkage: Linkage, samples: int) -> np.ndarray:
-    """Node positions ``(T, K, 2)`` simulated at the samples; gaps filled from the nearest sample.
+def _add_free_crank(m: pe.ConcreteModel, direction: int) -> None:
+    """The ordered crank angles of free timing (module docstring) on model ``m``."""
+    m.LATER = pe.RangeSet(1, m.D.last())
+    m.direction = pe.Param(initialize=direction)
+    m.half = pe.Var(m.LATER, m.XY, bounds=_half_bounds)
+    m.turn = pe.Var(m.LATER, m.XY, bounds=(-1.0, 1.0))
+    m.half_unit = pe.Constraint(m.LATER, rule=_half_unit_rule)
+    m.turn_angle = pe.Constraint(m.LATER, m.XY, rule=_turn_angle_rule)
+    m.crank_pin = pe.Constraint(m.LATER, m.XY, rule=_crank_pin_rule)
+    m.crank_order = pe.Constraint(m.LATER, rule=_crank_order_rule)
+
+
+def _initialize_angles(m: pe.ConcreteModel, angles: np.ndarray) -> None:
+    """Start values of the half angles and turns from crank angles ``(T,)`` (free timing)."""
+    for d in m.LATER:
+        phi = float(angles[d] - angles[0])
+        for k, value in enumerate((math.cos(phi / 2), math.sin(phi / 2))):
+            m.half[d, k].set_value(value, skip_validation=True)
+        for k, value in enumerate((math.cos(phi), math.sin(phi))):
+            m.turn[d, k].set_value(value, skip_validation=True)
+
+
+def _initial_positions(linkage: Linkage, angles: np.ndarray) -> np.ndarray:
+    """Node positions ``(T, K, 2)`` simulated at the samples' crank angles; gaps filled from the
+    nearest sample.
 
     Where a movable node does not assemble at sample ``d``, it starts at its position at the
     cyclically nearest sample where it does assemble.
     """
-    positions = simulate(linkage, samples).positions
+    samples = len(angles)
+    positions = simulate(linkage, angles).positions
     ok = ~np.isnan(positions[:, :, 0])
     d = np.arange(samples)
     gap = np.abs(d[:, None] - d[None, :])
@@ -272,17 +350,24 @@ def _refine_once(
     extra: Callable[[pe.ConcreteModel], None] | None,
     initial_positions: ArrayLike | None,
     ipopt_options: Mapping[str, int | float | str],
+    timing: str,
+    closed: bool,
+    fix_angles: bool = False,
 ) -> tuple[pe.ConcreteModel, NLPResult, Linkage]:
     """One Ipopt solve of Eq. NLP for ``linkage`` (caller's units) with its own crank direction.
 
-    ``unit_target`` is the target in the normalized units of ``frame``.
+    ``unit_target`` is the target in the normalized units of ``frame``. With free timing the
+    start is at the matched angles of ``linkage`` (:func:`~linkage_micp.timing.match_timing`),
+    and ``fix_angles`` keeps the angles there.
 
     Returns the solved model, the Ipopt result and the rebuilt linkage in the caller's units.
     """
     normalized = frame.linkage_to_unit(linkage)
     shape = (len(unit_target), len(linkage.nodes), 2)
+    angles = (crank_angles(len(unit_target)) if timing == "timed"
+              else match_timing(normalized, unit_target, closed=closed).angles)
     positions = (
-        _initial_positions(normalized, len(unit_target))
+        _initial_positions(normalized, angles)
         if initial_positions is None
         else frame.to_unit(_check_initial_positions(initial_positions, shape))
     )
@@ -292,14 +377,50 @@ def _refine_once(
         min_transmission_angle=min_transmission_angle,
         box=box,
         min_length=min_length,
+        timing=timing,
     )
     m.scale = pe.Param(initialize=frame.scale)
     m.offset = pe.Param(m.XY, initialize={k: float(frame.offset[k]) for k in (0, 1)})
     _initialize(m, normalized, positions)
+    if timing == "free":
+        _initialize_angles(m, angles)
+        for var in (*m.half.values(), *m.turn.values()) if fix_angles else ():
+            var.fix()
     if extra is not None:
         extra(m)
     result = solve_nlp(m, ipopt_options)
     return m, result, frame.linkage_to_user(_solution_linkage(m, normalized))
+
+
+FREE_ROUNDS = 4
+"""Solves with the crank angles fixed at the matched angles before the joint solve of free
+timing. Measured on the four-bar of ``tests/test_refine.py`` from its perturbed start, on
+targets sampled at random angles, (T, seed) in {12, 20, 30} x {2, 3}: the joint solve alone
+reached rms_rel <= 3e-10 on 3 of the 6 (the others stopped at 1e-4, 3e-3 and 2e-2); after these
+rounds on 5 of the 6 (T = 12, seed 2 stops at 1.1e-4, another local optimum)."""
+
+
+def _settle_angles(start: Linkage, initial: ArrayLike | None, target: np.ndarray, unit_target: np.ndarray,
+                   frame: Normalization, common: dict) -> tuple[Linkage, ArrayLike | None]:
+    """The first stage of free timing: up to :data:`FREE_ROUNDS` solves with the crank angles
+    fixed at the current linkage's matched angles, each answer kept while it lowers the matched
+    error (a block-coordinate descent: geometry, then angles). Returns the joint solve's start."""
+    best = _verify(start, target, "free", common["closed"]).sum_sq
+    for _ in range(FREE_ROUNDS):
+        _, _, refined = _refine_once(start, unit_target, frame, initial_positions=initial, fix_angles=True,
+                                     **common)
+        error = _verify(refined, target, "free", common["closed"]).sum_sq
+        if not error < best:
+            break
+        start, initial, best = refined, None, error
+    return start, initial
+
+
+def _verify(linkage: Linkage, target: np.ndarray, timing: str, closed: bool) -> TrajectoryError | MatchedTiming:
+    """The exact error of ``linkage`` against ``target`` under ``timing``, dense cycle included."""
+    if timing == "timed":
+        return trajectory_error(linkage, target)
+    return match_timing(linkage, target, closed=closed)
 
 
 def refine(
@@ -313,6 +434,8 @@ def refine(
     extra: Callable[[pe.ConcreteModel], None] | None = None,
     initial_positions: ArrayLike | None = None,
     ipopt_options: Mapping[str, int | float | str] | None = None,
+    timing: str = "timed",
+    closed: bool = True,
 ) -> RefineResult:
     """Refine the geometry of ``linkage`` (topology fixed) to trace ``target`` (Eq. NLP).
 
@@ -339,8 +462,15 @@ def refine(
     the linkage is simulated at the samples and a node that does not assemble at a sample
     starts where it is at the nearest sample where it does. ``ipopt_options`` override
     :data:`DEFAULT_REFINE_IPOPT_OPTIONS`.
+
+    ``timing="free"`` (``docs/timing.md``): the rows are ordered points; the crank angle of each
+    sample is a variable too, in order within one turn in the motor's turning sense, started
+    from the input's matched angles; the errors are those of
+    :func:`~linkage_micp.timing.match_timing` (``closed`` says whether the curve closes, for its
+    shape distances). The refined linkage's crank angle 0 is at sample 0.
     """
     target = check_target(target)
+    check_timing(timing)
     unit_target, frame = normalize(target)
     if not 0.0 <= min_transmission_angle < math.pi / 2:
         raise OptionsError(
@@ -355,21 +485,15 @@ def refine(
     if not fix_direction:
         flipped = replace(linkage.motor, direction=-linkage.motor.direction)
         starts.append((replace(linkage, motor=flipped), None))
-    error_before = trajectory_error(linkage, target).sum_sq
+    error_before = _verify(linkage, target, timing, closed).sum_sq
+    common = dict(min_transmission_angle=min_transmission_angle, box=box, min_length=min_length,
+                  extra=extra, ipopt_options=options, timing=timing, closed=closed)
     results = []
     for start, initial in starts:
-        m, result, refined = _refine_once(
-            start,
-            unit_target,
-            frame,
-            min_transmission_angle=min_transmission_angle,
-            box=box,
-            min_length=min_length,
-            extra=extra,
-            initial_positions=initial,
-            ipopt_options=options,
-        )
-        after = trajectory_error(refined, target)
+        if timing == "free":
+            start, initial = _settle_angles(start, initial, target, unit_target, frame, common)
+        m, result, refined = _refine_once(start, unit_target, frame, initial_positions=initial, **common)
+        after = _verify(refined, target, timing, closed)
         results.append(
             RefineResult(
                 linkage=refined,

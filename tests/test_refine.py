@@ -203,3 +203,43 @@ def test_bad_inputs_raise():
     locked = four_bar(rocker=(0.5, 0.5))
     with pytest.raises(OptionsError, match="'rocker' assembles at none"):
         refine(locked, TARGET)
+
+
+# --- free timing (docs/timing.md) -------------------------------------------------------------
+
+
+def uneven_target(T: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The true four-bar's coupler at ``T`` sorted random crank angles (not given to refine)."""
+    angles = 0.7 + np.sort(np.random.default_rng(seed).uniform(0.0, 2 * math.pi, T))
+    return simulate(TRUE, angles).end_effector_path, angles
+
+
+@pytest.mark.parametrize("T, seed", [(20, 2), (30, 3)])
+def test_free_timing_recovers_a_target_sampled_at_unknown_uneven_angles(T, seed):
+    target, _ = uneven_target(T, seed)
+    timed = refine(PERTURBED, target)
+    assert timed.verification.rms_rel > 1e-3           # no linkage meets these rows at 2*pi*d/T
+    result = refine(PERTURBED, target, timing="free")
+    assert result.success and result.verification.rms_rel < 1e-8
+    assert result.error_after < 1e-6 * result.error_before
+    m = result.model
+    cosines = [pe.value(m.half[d, 0]) for d in m.LATER]
+    assert all(b <= a + 1e-9 for a, b in zip(cosines, cosines[1:]))     # ordered half angles
+    turns = 2 * np.arccos(np.clip(cosines, -1.0, 1.0))
+    angles = result.verification.angles
+    np.testing.assert_allclose(turns, angles[1:] - angles[0], atol=1e-5)
+
+
+def test_free_timing_model_replaces_the_crank_steps_and_clones():
+    target, _ = uneven_target(8, 4)
+    result = refine(TRUE, target, timing="free", closed=False)
+    m = result.model
+    assert m.component("crank_step") is None and len(m.crank_pin) == 2 * 7 and len(m.crank_order) == 6
+    assert result.verification.rms_rel < 1e-8 and not result.verification.closed
+    m.clone()
+    assert refine(TRUE, simulate(TRUE, 8).end_effector_path).model.component("half") is None
+
+
+def test_free_timing_is_checked():
+    with pytest.raises(OptionsError, match="timing must be one of"):
+        refine(TRUE, TARGET, timing="untimed")
