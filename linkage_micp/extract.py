@@ -30,6 +30,7 @@ from dataclasses import replace
 
 import numpy as np
 import pyomo.environ as pyo
+from numpy.typing import ArrayLike
 from pyomo.core.base.block import BlockData
 
 from linkage_micp.blocks.sectors import SectorConeData
@@ -325,6 +326,8 @@ def _set_crank(model, centre: np.ndarray, direction: int, radius_arms: np.ndarra
         _set_pwl(block.pwl, radius_arms[d, a])
     if model.component("crank_length") is not None:
         model.crank_length.assign(float(np.linalg.norm(radius_arms[0])))
+    if model.component("crank_order") is not None:
+        model.crank_order.assign()
 
 
 def _set_objective(model, end_path: np.ndarray) -> None:
@@ -335,8 +338,11 @@ def _set_objective(model, end_path: np.ndarray) -> None:
         _set(objective.s[d, a], err**2)
 
 
-def set_start(model: pyo.ConcreteModel, linkage: Linkage) -> bool:
+def set_start(model: pyo.ConcreteModel, linkage: Linkage, angles: ArrayLike | None = None) -> bool:
     """Write ``linkage`` (user units) onto every variable of ``model`` as a MIP start.
+
+    ``angles``: the crank angle of each sample (default ``2*pi*d/T``); with free timing, e.g.
+    the matched angles of :func:`linkage_micp.timing.match_timing`.
 
     Returns True when the start is complete and satisfies every constraint of the model within
     :data:`TOLERANCE` (see :func:`constraint_violations`); False when the linkage has too many
@@ -350,7 +356,7 @@ def set_start(model: pyo.ConcreteModel, linkage: Linkage) -> bool:
     if order is None:
         return False
     unit = model.normalization.linkage_to_unit(linkage)
-    sim = simulate(unit, crank_angles(T))
+    sim = simulate(unit, crank_angles(T) if angles is None else angles)
     if not sim.assembles or np.isnan(sim.positions).any():
         return False
     positions = np.zeros((T, K, 2))

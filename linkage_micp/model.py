@@ -55,6 +55,7 @@ from numpy.typing import ArrayLike
 from linkage_micp.anchor_bounds import anchor_bounds
 from linkage_micp.blocks.anchor import EndEffectorAnchorCuts
 from linkage_micp.blocks.connectivity import Connectivity
+from linkage_micp.blocks.crank_order import CrankOrder
 from linkage_micp.blocks.distance import RodVectors
 from linkage_micp.blocks.equidistance import Equidistance
 from linkage_micp.blocks.flow import InfluenceFlow, MotorFlow
@@ -66,6 +67,7 @@ from linkage_micp.blocks.sectors import SectorCone, guaranteed_angle_range
 from linkage_micp.blocks.state import NodeState
 from linkage_micp.errors import BudgetExceeded, OptionsError
 from linkage_micp.target import normalize
+from linkage_micp.timing import check_timing
 from linkage_micp.topology import Topology
 
 __all__ = ["MICPOptions", "build_model", "model_statistics", "MIN_SAMPLES"]
@@ -83,7 +85,8 @@ ANCHOR_PRECISION = 0.01
 """The anchor bounds are computed to ``ANCHOR_PRECISION * weight`` (finer cannot change a proof)."""
 
 HANDLES = ("state", "connectivity", "influence", "drive", "rods", "lengths", "min_length",
-           "crank", "crank_min_length", "crank_length", "orientation", "sectors", "objective", "anchor")
+           "crank", "crank_min_length", "crank_length", "crank_order", "orientation", "sectors", "objective",
+           "anchor")
 """Names of the model's blocks; ``model.handles`` holds those the chosen options build."""
 
 
@@ -145,6 +148,11 @@ class MICPOptions:
             pins ``U`` and ``F`` of those nodes.
         parents: partial topology, MICP node index -> its two parents (lower first); pins the
             parent binaries of those nodes.
+        timing: "timed" (default): row d at crank angle 2 pi d/T, the exact crank rotation (Eq.
+            rotation). "free" (``docs/timing.md``): ordered rows at angles the MICP chooses; the
+            crank pin on its circle by sectors at every sample (``crank_length`` over all
+            samples) and the sectors in order with one wrap (``crank_order``,
+            :mod:`linkage_micp.blocks.crank_order`); needs ``length_relaxation="sector"``.
     """
 
     max_nodes: int = 4
@@ -167,6 +175,7 @@ class MICPOptions:
     topology: Topology | None = None
     kinds: Mapping[int, str] = field(default_factory=dict)
     parents: Mapping[int, tuple[int, int]] = field(default_factory=dict)
+    timing: str = "timed"
 
     def __post_init__(self) -> None:
         _check_int(self, "max_nodes", 3)
@@ -196,6 +205,13 @@ class MICPOptions:
             if getattr(self, name) not in allowed:
                 raise OptionsError(f"MICPOptions: option {name!r} must be one of {allowed}, "
                                    f"got {getattr(self, name)!r}")
+        try:
+            check_timing(self.timing)
+        except OptionsError as err:
+            raise OptionsError(f"MICPOptions: option 'timing': {err}") from None
+        if self.timing == "free" and self.length_relaxation != "sector":
+            raise OptionsError("MICPOptions: option 'timing' = 'free' keeps the crank pin on its circle with the "
+                               "sector relaxation; use length_relaxation='sector'")
         kinds, parents = _pinned(self)
         object.__setattr__(self, "kinds", kinds)
         object.__setattr__(self, "parents", parents)
@@ -321,14 +337,17 @@ def _add_pwl_lengths(m: pyo.ConcreteModel, options: MICPOptions) -> None:
 
 def _add_sector_lengths(m: pyo.ConcreteModel, options: MICPOptions) -> None:
     """One length per rod by sectors (:mod:`linkage_micp.blocks.rod_length`), and the crank
-    radius at sample 0 likewise (the rotation is exact, so sample 0 bounds every sample)."""
+    radius at sample 0 likewise (the rotation is exact, so sample 0 bounds every sample); with
+    free timing at every sample, and the crank's sectors in order (``crank_order``)."""
     m.lengths = pyo.Block(m.rods.rods, rule=_rod_length_rule)
     V = m.crank.V
-    first = m.crank.samples[0]
-    m.crank_length = RodLengthSectors(vectors={first: (V[first, 0], V[first, 1])},
+    bounded = m.crank.samples if options.timing == "free" else m.crank.samples[:1]
+    m.crank_length = RodLengthSectors(vectors={d: (V[d, 0], V[d, 1]) for d in bounded},
                                       sectors=options.length_sector_pairs, facets=options.length_facets,
                                       bound=2 * options.box, min_length=options.min_length)
     m.crank.squares.deactivate()
+    if options.timing == "free":
+        m.crank_order = CrankOrder(choices=m.crank_length.choice, turning=m.crank.g, sos=options.sos)
 
 
 def _add_anchor_cuts(m: pyo.ConcreteModel, options: MICPOptions) -> None:
@@ -385,7 +404,7 @@ def build_model(target: ArrayLike, options: MICPOptions | None = None, *,
     m.rods = RodVectors(positions=m.state.N, parents=m.connectivity.P, used=m.state.U,
                         fixed=m.state.F, box=B)
     m.crank = CrankRotation(positions=m.state.N, node=0, box=B, breakpoints=S, sos=options.sos,
-                            all_samples=not options.motor_square_sample0)
+                            all_samples=not options.motor_square_sample0, rotation=options.timing == "timed")
     _on_time(m, "rod vectors and crank")
     m.orientation = pyo.Var(range(2, K), within=pyo.Binary, initialize=1)
     m.sectors = pyo.Block(range(2, K), range(T), rule=_sector_rule)

@@ -273,3 +273,49 @@ def test_a_build_past_its_deadline_stops_with_a_budget_error():
     with pytest.raises(BudgetExceeded, match=r"\(K, T\) = \(4, 8\).*give more time"):
         build_model(target, MICPOptions(max_nodes=4), deadline=time.perf_counter())
     assert build_model(target, MICPOptions(max_nodes=4), deadline=time.perf_counter() + 600).handles
+
+
+# -- free timing (docs/timing.md) ----------------------------------------------------------------
+
+
+def uneven_angles(T: int, seed: int) -> np.ndarray:
+    return 0.4 + np.sort(np.random.default_rng(seed).uniform(0.0, 2 * np.pi - 1e-3, T))
+
+
+def test_free_timing_replaces_the_rotation_by_the_crank_order():
+    target = four_bar_target(6)
+    timed, free = (build_model(target, MICPOptions(timing=t)) for t in ("timed", "free"))
+    assert timed.crank.component("ccw_upper") is not None and timed.component("crank_order") is None
+    assert free.crank.component("ccw_upper") is None and free.crank_order.samples == list(range(6))
+    assert free.crank_length.samples == list(range(6)) and timed.crank_length.samples == [0]
+    assert "crank_order" in free.handles
+    # the crank's sector choice at 5 more samples (5 binaries each), the wrapping step (3)
+    assert model_statistics(free)["binaries"] == model_statistics(timed)["binaries"] + 5 * 5 + 3
+    with pytest.raises(OptionsError, match="length_relaxation='sector'"):
+        MICPOptions(timing="free", length_relaxation="pwl")
+    with pytest.raises(OptionsError, match="option 'timing'"):
+        MICPOptions(timing="loose")
+
+
+def test_a_linkage_at_uneven_ordered_angles_is_feasible_only_with_free_timing():
+    linkage, angles = compact_four_bar(), uneven_angles(6, 1)
+    target = simulate(linkage, angles).end_effector_path
+    free = build_model(target, MICPOptions(timing="free"))
+    assert set_start(free, linkage, angles), constraint_violations(free)[:3]
+    assert pyo.value(free.objective.fit) < 1e-9
+    assert not set_start(build_model(target, MICPOptions()), linkage, angles)
+    swapped = angles[[0, 1, 4, 3, 2, 5]]
+    assert not set_start(free, linkage, swapped)
+    assert any(name.startswith("crank_order.") for name, _ in constraint_violations(free))
+
+
+def test_free_timing_model_with_highs_bounds_the_untimed_fit():
+    solve = solve_or_skip("highs")
+    linkage, angles = compact_four_bar(), uneven_angles(6, 2)
+    target = simulate(linkage, angles).end_effector_path
+    m = build_model(target, MICPOptions(timing="free", topology=Topology.of(linkage)))
+    assert set_start(m, linkage, angles)
+    start = pyo.value(m.objective.obj)                  # the exact fit: node costs only
+    result = solve(m, "highs", time_limit=30, warmstart=True)
+    assert result.ok and result.bound <= result.objective + 1e-9 <= start + 1e-6
+    assert not constraint_violations(m, tol=1e-4)

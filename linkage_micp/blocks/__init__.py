@@ -15,11 +15,13 @@ Nemhauser 2011), :class:`SquareUpperPWL` (Eq. upper), :class:`SquareLowerBound`,
 :class:`TrajectoryObjective` (Eq. MICP). Beyond the paper: :class:`RodLengthSectors`, a sector
 relaxation of constant rod length (``L cos(w/2) <= |D| <= L / cos(pi/P)`` at every sample), the
 default of :func:`linkage_micp.model.build_model`, and :class:`EndEffectorAnchorCuts`, the
-proven error bounds of an end effector hung from a fixed node or the motor node.
+proven error bounds of an end effector hung from a fixed node or the motor node, and
+:class:`CrankOrder`, the crank pin's sectors in order with one wrap (free timing).
 """
 
 from .anchor import EndEffectorAnchorCuts
 from .connectivity import Connectivity
+from .crank_order import CrankOrder
 from .distance import RodVectors
 from .equidistance import Equidistance
 from .flow import InfluenceFlow, MotorFlow
@@ -38,4 +40,5 @@ __all__ = [
     "SectorCone", "guaranteed_angle_range",
     "NodeState", "Connectivity", "InfluenceFlow", "MotorFlow", "RodVectors", "Equidistance",
     "MinLength", "CrankRotation", "TrajectoryObjective", "RodLengthSectors", "EndEffectorAnchorCuts",
+    "CrankOrder",
 ]

@@ -15,6 +15,9 @@ the default) or at every sample, as ``radius_upper[d]``; :class:`~linkage_micp.b
 then keeps the radius above ``Lmin``.
 
 Binaries: 1 (``g``), plus ``ceil(log2(S - 1))`` per axis and bounded sample with ``sos="log"``.
+
+``rotation=False`` (free timing, ``docs/timing.md``) keeps the crank centre, ``g`` and ``V`` and
+drops the fixed steps; :class:`~linkage_micp.blocks.crank_order.CrankOrder` then orders the samples.
 """
 
 from __future__ import annotations
@@ -82,7 +85,7 @@ class CrankRotationData(BlockData):
     """Eq. rotation: ``N_0^{d+1} - c = R(+-2 pi/T) (N_0^d - c)``, exact linear big-M.
 
     Usage: ``m.crank = CrankRotation(positions=m.state.N, node=0, box=B, breakpoints=9,
-    sos="log", all_samples=False)``. Components: ``c[a]`` (crank centre, in ``[-B, B]``),
+    sos="log", all_samples=False, rotation=True)``. Components: ``c[a]`` (crank centre, in ``[-B, B]``),
     ``g`` (1 = counter-clockwise), ``V[d, a]`` (crank rod expression), ``big_m``, constraints
     ``ccw_*``, ``cw_*``, ``squares[d, a].pwl`` and ``radius_upper[d]`` (upper bound of
     ``|V^d|^2``) for the bounded samples.
@@ -98,6 +101,9 @@ class CrankRotationData(BlockData):
                                       description="SOS2 encoding of the PWL weights"))
     CONFIG.declare("all_samples", ConfigValue(default=False, domain=Bool,
                                               description="bound the radius square at every sample"))
+    CONFIG.declare("rotation", ConfigValue(default=True, domain=Bool,
+                                           description="the fixed steps R(+-2 pi/T) between samples "
+                                                       "(False: free timing)"))
 
     def build(self, *args, positions, **options) -> None:
         self.config = cfg = parse_options(self, self.CONFIG, options)
@@ -108,10 +114,11 @@ class CrankRotationData(BlockData):
         self.c = Var(AXES, bounds=(-cfg.box, cfg.box), initialize=0.0)
         self.g = Var(within=Binary, initialize=1)
         self.V = Expression(self.samples, AXES, rule=_arm)
-        self.ccw_upper = Constraint(self.samples, AXES, rule=_ccw_upper)
-        self.ccw_lower = Constraint(self.samples, AXES, rule=_ccw_lower)
-        self.cw_upper = Constraint(self.samples, AXES, rule=_cw_upper)
-        self.cw_lower = Constraint(self.samples, AXES, rule=_cw_lower)
+        if cfg.rotation:
+            self.ccw_upper = Constraint(self.samples, AXES, rule=_ccw_upper)
+            self.ccw_lower = Constraint(self.samples, AXES, rule=_ccw_lower)
+            self.cw_upper = Constraint(self.samples, AXES, rule=_cw_upper)
+            self.cw_lower = Constraint(self.samples, AXES, rule=_cw_lower)
         bounded = self.samples if cfg.all_samples else self.samples[:1]
         self.squares = Block(bounded, AXES, rule=_square_rule)
         self.radius_upper = Expression(bounded, rule=_radius_upper)
