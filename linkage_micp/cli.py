@@ -28,7 +28,7 @@ from typing import TextIO
 
 import numpy as np
 
-from .errors import LinkageMicpError
+from .errors import LinkageMicpError, OptionsError
 from .kinematics import Simulation, simulate, trajectory_error
 from .linkage import Linkage
 from .target import load_target
@@ -127,15 +127,36 @@ def _simulate(args: argparse.Namespace) -> int:
 
 # -- check -------------------------------------------------------------------------------------
 def _check_arguments(parser: argparse.ArgumentParser) -> None:
-    """``check LINKAGE.json TARGET.csv``."""
+    """``check LINKAGE.json TARGET.csv [--timing timed|free] [--open]``."""
     _add_linkage(parser)
     parser.add_argument("target", type=Path, metavar="TARGET.csv", help="target curve (header x,y)")
+    _add_timing(parser)
+
+
+def _add_timing(parser: argparse.ArgumentParser) -> None:
+    """``--timing timed|free`` and ``--open`` (docs/timing.md)."""
+    parser.add_argument("--timing", choices=("timed", "free"), default="timed",
+                        help="timed (default): row d at crank angle 2*pi*d/T; free: ordered rows, "
+                             "at the crank angles that fit best (docs/timing.md)")
+    parser.add_argument("--open", action="store_true",
+                        help="with --timing free: the rows are an open path, covering part of a turn")
 
 
 @subcommand("check", "trajectory error of a linkage against a target, as JSON", _check_arguments)
 def _check(args: argparse.Namespace) -> int:
-    """Print :meth:`TrajectoryError.to_dict` (``assembles``, ``rms_rel``, ``sum_sq``, ...) as JSON."""
-    report = trajectory_error(Linkage.load(args.linkage), load_target(args.target))
+    """Print :meth:`TrajectoryError.to_dict` (``assembles``, ``rms_rel``, ``sum_sq``, ...) as JSON;
+    with ``--timing free``, :meth:`~linkage_micp.timing.MatchedTiming.to_dict` (matched angles,
+    ``order_holds``, ``chamfer``, ``hausdorff`` besides)."""
+    from .timing import match_timing, ordered_target
+
+    linkage, target = Linkage.load(args.linkage), load_target(args.target)
+    if args.timing == "timed":
+        if args.open:
+            raise OptionsError("--open describes a path without timing; add --timing free")
+        report = trajectory_error(linkage, target)
+    else:
+        ordered_target(target, closed=not args.open)
+        report = match_timing(linkage, target, closed=not args.open)
     print(json.dumps(report.to_dict(), indent=2))
     return 0
 

@@ -258,3 +258,26 @@ def test_demo_writes_jansen_files(tmp_path, capsys):
         assert image.n_frames == 72
     with Image.open(folder / "jansen.png") as image:
         assert image.format == "PNG"
+
+
+# -- check --timing free (docs/timing.md) --------------------------------------------------------
+def test_check_with_free_timing_finds_the_angles_of_an_unevenly_sampled_target(four_bar, tmp_path, capsys):
+    angles = 0.5 + np.sort(np.random.default_rng(3).uniform(0, 2 * math.pi, 30))
+    path = simulate(Linkage.from_dict(FOUR_BAR), angles).end_effector_path
+    target = str(save_target(tmp_path / "uneven.csv", path))
+    assert _check(capsys, str(four_bar), target)["rms_rel"] > 1e-3      # timed: the default
+    report = _check(capsys, str(four_bar), target, "--timing", "free")
+    assert report["timing"] == "free" and report["closed"] is True and report["order_holds"] is True
+    assert report["rms_rel"] < 1e-9 and len(report["angles"]) == 30
+    assert report["chamfer"] < 0.01 and report["hausdorff"] < 0.05
+    arc = str(save_target(tmp_path / "arc.csv", path[:12]))
+    assert _check(capsys, str(four_bar), arc, "--timing", "free", "--open")["closed"] is False
+
+
+def test_check_open_without_free_timing_and_too_few_points_are_one_line_errors(four_bar, traced, tmp_path, capsys):
+    assert main(["check", str(four_bar), str(traced), "--open"]) == 1
+    assert "--timing free" in capsys.readouterr().err
+    few = save_target(tmp_path / "few.csv", [[0, 0], [1, 0], [1, 0], [0, 1], [0, 0]])
+    assert main(["check", str(four_bar), str(few), "--timing", "free"]) == 1
+    err = capsys.readouterr().err
+    assert "3 distinct points" in err and len(err.strip().splitlines()) == 1
