@@ -117,8 +117,8 @@ class MatchedTiming:
     and ``angles[-1] <= angles[0] + 2*pi``. ``errors``: ``|E(t_d) - target_d|`` there;
     ``sum_sq``, ``rms``, ``rms_rel`` as ``shared/linkage-format.md`` defines them, at these
     angles (infinite when no ordered assignment assembles). ``nearest_rms_rel``: the same with
-    every sample at its nearest dense point, order ignored, and ``order_holds``: the order costs
-    nothing at the dense resolution (every sample is matched at a dense point as near as any).
+    every sample at its nearest point of the path, order ignored, and ``order_holds``: the order
+    costs nothing at the dense resolution (every sample is matched at a dense point as near as any).
     ``chamfer`` / ``hausdorff``: mean / largest distance between the traced path and the target
     polyline, both ways, over the larger side of the target's bounding box. ``assembles``,
     ``min_sin_angle`` and ``failure`` as in :class:`~linkage_micp.kinematics.TrajectoryError`.
@@ -283,6 +283,19 @@ def _polish(linkage: Linkage, target: np.ndarray, angles: np.ndarray, step: floa
     return _between_neighbours(linkage, target, angles, step)
 
 
+def _nearest_rms_rel(linkage: Linkage, target: np.ndarray, cost: np.ndarray, side: float) -> float:
+    """``rms_rel`` with every sample at its nearest point of the path, order ignored: the nearest
+    dense step, polished within one step by golden-section search."""
+    step = 2 * math.pi / cost.shape[1]
+    nearest = np.argmin(cost, axis=1)
+    grid = cost[np.arange(len(target)), nearest]
+    if not np.isfinite(grid).all():
+        return math.inf
+    found = _golden(linkage, target, nearest * step - step, nearest * step + step)
+    best = np.minimum(grid, _sample_costs(linkage, target, found))
+    return math.sqrt(float(best.mean())) / side
+
+
 def _segment_distances(points: np.ndarray, vertices: np.ndarray, closed: bool) -> np.ndarray:
     """Distance of every point to the polyline through ``vertices`` (closed: back to the first)."""
     starts = vertices if closed else vertices[:-1]
@@ -337,7 +350,7 @@ def match_timing(linkage: Linkage, target: ArrayLike, *, closed: bool = True, de
     grid = cost[np.arange(len(target)), steps % n]
     nearest = cost.min(axis=1)
     order_holds = bool(np.all(grid <= nearest * (1 + 1e-9) + (1e-12 * side) ** 2))
-    nearest_rms_rel = math.sqrt(float(nearest.mean())) / side
+    nearest_rms_rel = _nearest_rms_rel(linkage, target, cost, side)
     angles = steps * (2 * math.pi / n)
     if np.isfinite(grid).all():
         angles = _polish(linkage, target, angles, 2 * math.pi / n)
