@@ -13,11 +13,13 @@ whatever its ``direction``). :func:`match_timing` finds those angles:
    with the cycle cut at step ``s`` (steps ``s, s+1, ..., s+n-1``), the best monotone
    assignment of samples to steps is ``F_0(k) = C_0(k)``, ``F_d(k) = C_d(k) + min_{j<=k}
    F_{d-1}(j)`` with ``C_d(k) = |E(t_k) - target_d|^2``: a prefix minimum per sample, ``O(T n)``.
-2. The cyclic start: a cut ``s`` finds the optimum whenever the optimal assignment leaves the
-   gap between ``t_{T-1}`` and ``t_0 + 2*pi`` around ``s``. Of the ``T`` cyclic gaps of any
-   assignment one is at least ``n/T`` steps long, so ``m`` evenly spaced cuts are exact whenever
-   the optimum has a gap of ``n/m`` steps (always when ``T <= m``; :data:`CUTS` = 16); one more cut
-   in the middle of the best answer's largest gap follows. Work ``O((m + 1) T n)``, memory ``O(T n)``.
+2. The cyclic start: the same recurrence with sample 0 in an interval of steps and the last
+   sample anywhere after it drops only ``t_{T-1} < t_0 + 2*pi``, so it bounds from below every
+   assignment with sample 0 in the interval, and is attained when its answer spans less than a
+   turn. Over the whole turn (the doubled cycle) that is the case for every linkage that passes
+   the samples in order: one pass. Otherwise best-first branch-and-bound halves the interval
+   of smallest bound until its bound is attained (an interval of one step always is): the
+   grid optimum, exactly. Work ``O(T n)`` per pass, memory ``O(T n)``.
 3. A polish of each angle by golden-section search in its dense step's bracket, clipped to its
    neighbours' angles so the order holds (even samples, then odd ones), re-simulated exactly.
 
@@ -29,6 +31,7 @@ unevenly spaced drawing into the ordered samples the synthesis uses.
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 
@@ -40,13 +43,15 @@ from .kinematics import DENSE_STEPS, AssemblyFailure, Simulation, simulate
 from .linkage import Linkage
 from .target import MAX_SAMPLES, MIN_ROWS, check_target, resample_arc_length
 
-__all__ = ["TIMINGS", "CUTS", "check_timing", "ordered_target", "untimed_samples", "match_timing", "MatchedTiming"]
+__all__ = ["TIMINGS", "check_timing", "ordered_target", "untimed_samples", "match_timing", "MatchedTiming"]
 
 TIMINGS = ("timed", "free")
 """``"timed"``: row ``d`` at crank angle ``2*pi*d/T`` (the default); ``"free"``: ordered rows."""
 
-CUTS = 16
-"""Evenly spaced cuts of the cycle tried by :func:`match_timing` (exact for ``T <= CUTS``)."""
+MATCH_WORK = 50_000_000
+"""Cells (samples x steps) the search for the cyclic start may visit when the samples are not
+passed in order (the first pass, ``2 T n`` cells, settles every linkage that passes them in
+order): about 15 passes at (T, n) = (500, 3600), every pass to the proof for T <= 24."""
 
 GOLDEN_STEPS = 48
 """Golden-section iterations of the polish: the bracket (two dense steps) shrinks by 0.618^48."""
@@ -119,6 +124,8 @@ class MatchedTiming:
     angles (infinite when no ordered assignment assembles). ``nearest_rms_rel``: the same with
     every sample at its nearest point of the path, order ignored, and ``order_holds``: the order
     costs nothing at the dense resolution (every sample is matched at a dense point as near as any).
+    ``proven``: the dense assignment the angles were polished from is the best on the grid
+    (always when the order holds; when it does not, unless the search ran out of work).
     ``chamfer`` / ``hausdorff``: mean / largest distance between the traced path and the target
     polyline, both ways, over the larger side of the target's bounding box. ``assembles``,
     ``min_sin_angle`` and ``failure`` as in :class:`~linkage_micp.kinematics.TrajectoryError`.
@@ -131,6 +138,7 @@ class MatchedTiming:
     rms_rel: float
     nearest_rms_rel: float
     order_holds: bool
+    proven: bool
     chamfer: float
     hausdorff: float
     closed: bool
@@ -152,6 +160,7 @@ class MatchedTiming:
             "rms": num(self.rms),
             "sum_sq": num(self.sum_sq),
             "order_holds": self.order_holds,
+            "proven": self.proven,
             "nearest_rms_rel": num(self.nearest_rms_rel),
             "chamfer": num(self.chamfer),
             "hausdorff": num(self.hausdorff),
@@ -170,15 +179,17 @@ def _costs(path: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(cost), np.inf, cost)
 
 
-def _monotone(cost: np.ndarray, cut: int, width: int) -> tuple[float, np.ndarray]:
-    """Best non-decreasing assignment of the samples to the steps ``cut .. cut+width-1`` of the
-    periodic ``cost``, sample 0 among the first ``n`` of them (the prefix-min recurrence of the
-    module docstring): its cost and the unwrapped steps ``(T,)``."""
+def _monotone(cost: np.ndarray, cut: int, starts: int) -> tuple[float, np.ndarray]:
+    """Best non-decreasing assignment of the samples to the steps ``cut .. cut+starts+n-2`` of
+    the periodic ``cost``, sample 0 among the first ``starts`` of them (the prefix-min recurrence
+    of the module docstring): its cost and the unwrapped steps ``(T,)``. It drops only
+    ``t_{T-1} < t_0 + 2*pi``, so it bounds from below every assignment within one turn with
+    sample 0 there, and is one when it spans less than ``n`` steps (always for ``starts = 1``)."""
     n = cost.shape[1]
-    window = cost[:, (cut + np.arange(width)) % n]
+    window = cost[:, (cut + np.arange(starts + n - 1)) % n]
     best = np.empty_like(window)
     best[0] = window[0]
-    best[0, n:] = np.inf
+    best[0, starts:] = np.inf
     for d in range(1, len(window)):
         best[d] = window[d] + np.minimum.accumulate(best[d - 1])
     steps = np.empty(len(window), dtype=np.int64)
@@ -188,40 +199,38 @@ def _monotone(cost: np.ndarray, cut: int, width: int) -> tuple[float, np.ndarray
     return float(best[-1, steps[-1]]), steps + cut
 
 
-def _closing_gap_middle(steps: np.ndarray, n: int) -> int:
-    """The step halfway between the last matched step and the first one a turn later."""
-    return int((steps[-1] + (steps[0] + n - steps[-1] + 1) // 2) % n)
+def _dense_match(cost: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Unwrapped dense steps of the best monotone assignment within one turn, and whether it is
+    proven the best on the grid.
 
-
-def _candidate_cuts(cost: np.ndarray) -> list[int]:
-    """Where to cut the cycle: at the :data:`CUTS` deepest local minima of sample 0's cost
-    (sample 0 first after the cut) and at :data:`CUTS` evenly spaced steps."""
-    first = cost[0]
-    n = len(first)
-    minima = np.flatnonzero((first <= np.roll(first, 1)) & (first < np.roll(first, -1)) & np.isfinite(first))
-    deepest = minima[np.argsort(first[minima], kind="stable")[:CUTS]]
-    return sorted({int(k) for k in deepest} | {(j * n) // CUTS for j in range(CUTS)})
-
-
-def _dense_match(cost: np.ndarray) -> np.ndarray:
-    """Unwrapped dense steps of the best monotone assignment within one turn.
-
-    First the relaxation on the doubled cycle (sample 0 in the first turn, the last sample
-    anywhere after it): a lower bound, and the answer when it spans less than a turn. Else the
-    best of the cuts of :func:`_candidate_cuts`, each improved by cutting again in the middle
-    of its closing gap (from the last matched step to the first one a turn later).
+    Best-first branch-and-bound over the step of sample 0 (module docstring): an interval of
+    steps is bounded by :func:`_monotone` with sample 0 in it; the interval of smallest bound is
+    halved, each half's answer started exactly at its sample-0 step gives an incumbent, and
+    intervals bounded above the incumbent are dropped. It stops when no interval is left below
+    the incumbent (proven) or after :data:`MATCH_WORK` cells of passes (not proven).
     """
-    n = cost.shape[1]
-    total, steps = _monotone(cost, 0, 2 * n)
+    count, n = cost.shape
+    total, steps = _monotone(cost, 0, n)
+    if not math.isfinite(total):
+        return np.zeros(count, dtype=np.int64), True
     if steps[-1] - steps[0] < n:
-        return steps
-    best = min((_monotone(cost, s, n) for s in _candidate_cuts(cost)), key=lambda r: r[0])
-    while math.isfinite(best[0]):
-        again = _monotone(cost, _closing_gap_middle(best[1], n), n)
-        if again[0] >= best[0]:
-            break
-        best = again
-    return best[1]
+        return steps, True
+    best = _monotone(cost, int(steps[0]), 1)
+    frontier = [(total, 0, n, steps)]
+    work = 3 * count * n
+    while frontier and frontier[0][0] < best[0] and work < MATCH_WORK:
+        _, cut, starts, _ = heapq.heappop(frontier)
+        half = starts // 2
+        for first, width in ((cut, half), (cut + half, starts - half)):
+            bound, found = _monotone(cost, first, width)
+            work += count * (width + n)
+            if found[-1] - found[0] < n:                       # attained: this interval's best
+                best = min(best, (bound, found), key=lambda r: r[0])
+            elif bound < best[0]:
+                best = min(best, _monotone(cost, int(found[0]), 1), key=lambda r: r[0])
+                work += count * n
+                heapq.heappush(frontier, (bound, first, width, found))   # intervals differ in `first`
+    return best[1], not frontier or frontier[0][0] >= best[0]
 
 
 def _sample_costs(linkage: Linkage, target: np.ndarray, angles: np.ndarray) -> np.ndarray:
@@ -344,7 +353,7 @@ def match_timing(linkage: Linkage, target: ArrayLike, *, closed: bool = True, de
     full = simulate(linkage, int(dense)) if full is None else full
     n = len(full.angles)
     cost = _costs(full.end_effector_path, target)
-    steps = _dense_match(cost)
+    steps, proven = _dense_match(cost)
     steps = steps - (steps[0] // n) * n
     side = float(np.max(target.max(axis=0) - target.min(axis=0)))
     grid = cost[np.arange(len(target)), steps % n]
@@ -368,5 +377,5 @@ def match_timing(linkage: Linkage, target: ArrayLike, *, closed: bool = True, de
     chamfer, hausdorff = _shape_distances(traced, target, closed, side)
     failure = full.failure or samples.failure
     min_sin = 0.0 if failure else min(full.min_sin_angle, samples.min_sin_angle)
-    return MatchedTiming(angles, errors, sum_sq, rms, rms_rel, nearest_rms_rel, order_holds, chamfer,
+    return MatchedTiming(angles, errors, sum_sq, rms, rms_rel, nearest_rms_rel, order_holds, proven, chamfer,
                          hausdorff, closed, failure is None, min_sin, failure)

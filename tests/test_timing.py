@@ -52,7 +52,7 @@ def test_recovers_the_angles_of_a_linkage_sampled_at_uneven_angles(direction, T,
     linkage = four_bar(direction)
     truth = uneven_angles(T, seed)
     result = match_timing(linkage, simulate(linkage, truth).end_effector_path)
-    assert result.rms_rel < 1e-9 and result.order_holds and result.assembles
+    assert result.rms_rel < 1e-9 and result.order_holds and result.proven and result.assembles
     assert cyclic_gap(result.angles, truth) < 1e-6
     assert_ordered_within_one_turn(result.angles)
 
@@ -78,6 +78,32 @@ def test_samples_visited_in_the_wrong_order_are_scored_not_reordered():
     assert_ordered_within_one_turn(result.angles)
     np.testing.assert_allclose(result.errors, np.linalg.norm(
         simulate(linkage, result.angles).end_effector_path - swapped, axis=1))
+
+
+def brute_force_sum_sq(linkage: Linkage, target: np.ndarray, dense: int) -> float:
+    """The best ordered assignment on the dense grid, every first step tried (independent oracle)."""
+    path = simulate(linkage, dense).end_effector_path
+    cost = np.sum((target[:, None, :] - path[None, :, :]) ** 2, axis=2)
+    best = math.inf
+    for first in range(dense):
+        rolled = np.roll(cost, -first, axis=1)
+        row = np.full(dense, np.inf)
+        row[0] = rolled[0, 0]                     # sample 0 exactly at step `first`
+        for d in range(1, len(target)):
+            row = rolled[d] + np.minimum.accumulate(row)
+        best = min(best, float(row.min()))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_shuffled_target_gets_the_best_ordered_score(seed):
+    linkage = four_bar()
+    rng = np.random.default_rng(seed)
+    target = simulate(linkage, uneven_angles(8, seed)).end_effector_path[rng.permutation(8)]
+    result = match_timing(linkage, target, dense=360)
+    assert result.sum_sq <= brute_force_sum_sq(linkage, target, 360) + 1e-12
+    assert not result.order_holds and result.proven
+    assert_ordered_within_one_turn(result.angles)
 
 
 def test_the_turning_sense_is_the_motors():
