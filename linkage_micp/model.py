@@ -152,7 +152,8 @@ class MICPOptions:
             rotation). "free" (``docs/timing.md``): ordered rows at angles the MICP chooses; the
             crank pin on its circle by sectors at every sample (``crank_length`` over all
             samples) and the sectors in order with one wrap (``crank_order``,
-            :mod:`linkage_micp.blocks.crank_order`); needs ``length_relaxation="sector"``.
+            :mod:`linkage_micp.blocks.crank_order`); needs ``length_relaxation="sector"`` and
+            ``anchor_cuts`` "fixed" or "none" (the crank-pin bound assumes timed angles).
     """
 
     max_nodes: int = 4
@@ -212,6 +213,10 @@ class MICPOptions:
         if self.timing == "free" and self.length_relaxation != "sector":
             raise OptionsError("MICPOptions: option 'timing' = 'free' keeps the crank pin on its circle with the "
                                "sector relaxation; use length_relaxation='sector'")
+        if self.timing == "free" and self.anchor_cuts == "all":
+            raise OptionsError("MICPOptions: option 'anchor_cuts' = 'all' bounds an end effector on the crank pin "
+                               "at the timed crank angles, not a bound with timing='free'; use anchor_cuts='fixed' "
+                               "(the circle fit holds whatever the timing)")
         kinds, parents = _pinned(self)
         object.__setattr__(self, "kinds", kinds)
         object.__setattr__(self, "parents", parents)

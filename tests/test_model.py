@@ -295,6 +295,8 @@ def test_free_timing_replaces_the_rotation_by_the_crank_order():
         MICPOptions(timing="free", length_relaxation="pwl")
     with pytest.raises(OptionsError, match="option 'timing'"):
         MICPOptions(timing="loose")
+    with pytest.raises(OptionsError, match="anchor_cuts='fixed'"):
+        MICPOptions(timing="free", anchor_cuts="all")
 
 
 def test_a_linkage_at_uneven_ordered_angles_is_feasible_only_with_free_timing():
