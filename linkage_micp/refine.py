@@ -396,8 +396,9 @@ FREE_ROUNDS = 4
 """Solves with the crank angles fixed at the matched angles before the joint solve of free
 timing. Measured on the four-bar of ``tests/test_refine.py`` from its perturbed start, on
 targets sampled at random angles, (T, seed) in {12, 20, 30} x {2, 3}: the joint solve alone
-reached rms_rel <= 3e-10 on 3 of the 6 (the others stopped at 1e-4, 3e-3 and 2e-2); after these
-rounds on 5 of the 6 (T = 12, seed 2 stops at 1.1e-4, another local optimum)."""
+reached rms_rel <= 3e-10 on 2 of the 6; after 4 such rounds on 4 of the 6 (T = 12, seed 2 stops
+at 1.1e-5 without converging, T = 30, seed 3 at 4.3e-4: other local optima). 8 rounds did worse
+(2 of 6)."""
 
 
 def _settle_angles(start: Linkage, initial: ArrayLike | None, target: np.ndarray, unit_target: np.ndarray,

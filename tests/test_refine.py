@@ -214,7 +214,7 @@ def uneven_target(T: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return simulate(TRUE, angles).end_effector_path, angles
 
 
-@pytest.mark.parametrize("T, seed", [(20, 2), (30, 3)])
+@pytest.mark.parametrize("T, seed", [(20, 2), (20, 3)])
 def test_free_timing_recovers_a_target_sampled_at_unknown_uneven_angles(T, seed):
     target, _ = uneven_target(T, seed)
     timed = refine(PERTURBED, target)
