@@ -205,17 +205,38 @@ def _simulate(args: argparse.Namespace) -> int:
 
 # -- check -------------------------------------------------------------------------------------
 def _check_arguments(parser: argparse.ArgumentParser) -> None:
-    """``check LINKAGE.json TARGET.csv``."""
+    """``check LINKAGE.json TARGET.csv [--timing timed|free] [--open]``."""
     _add_linkage(parser)
     parser.add_argument("target", type=Path, metavar="TARGET.csv", help="target curve (header x,y)")
+    _add_timing(parser)
+
+
+def _add_timing(parser: argparse.ArgumentParser) -> None:
+    """``--timing timed|free`` and ``--open`` (docs/timing.md)."""
+    parser.add_argument("--timing", choices=("timed", "free"), default="timed",
+                        help="timed (default): row d at crank angle 2*pi*d/T; free: ordered rows, "
+                             "at the crank angles that fit best (docs/timing.md)")
+    parser.add_argument("--open", action="store_true",
+                        help="with --timing free: the rows are an open path, covering part of a turn")
 
 
 @subcommand("check", "trajectory error of a linkage against a target, as JSON (exit 3 if it locks)",
             _check_arguments)
 def _check(args: argparse.Namespace) -> int:
     """Print :meth:`TrajectoryError.to_dict` (``assembles``, ``rms_rel``, ``sum_sq``, ...) as JSON;
-    exit 3 (with a line on stderr) when the linkage does not assemble over the whole cycle."""
-    report = trajectory_error(Linkage.load(args.linkage), load_target(args.target)).to_dict()
+    with ``--timing free``, :meth:`~linkage_micp.timing.MatchedTiming.to_dict` (matched angles,
+    ``order_holds``, ``chamfer``, ``hausdorff`` besides). Exit 3 (with a line on stderr) when the
+    linkage does not assemble over the whole cycle."""
+    from .timing import match_timing, ordered_target
+
+    linkage, target = Linkage.load(args.linkage), load_target(args.target)
+    if args.timing == "timed":
+        if args.open:
+            raise OptionsError("--open describes a path without timing; add --timing free")
+        report = trajectory_error(linkage, target).to_dict()
+    else:
+        ordered_target(target, closed=not args.open)
+        report = match_timing(linkage, target, closed=not args.open).to_dict()
     print(json.dumps(report, indent=2))
     if not report["assembles"]:
         failure = report["failure"] or {}
