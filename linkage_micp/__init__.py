@@ -15,9 +15,13 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 from .errors import (
+    BudgetExceeded,
+    DependencyError,
+    Interrupted,
     LinkageFormatError,
     LinkageMicpError,
     OptionsError,
+    OutputBusyError,
     SolverError,
     SolverUnavailableError,
     TargetCurveError,
@@ -26,7 +30,16 @@ from .kinematics import AssemblyFailure, Simulation, TrajectoryError, crank_angl
 from .linkage import Linkage, Motor, Node
 from .plotting import animate, draw_linkage, save_figure
 from .references import four_bar, jansen, random_linkage, watt_six_bar
-from .target import Normalization, load_target, normalize, read_target, resample_arc_length, save_target
+from .target import (
+    Normalization,
+    exact_tolerance,
+    load_target,
+    normalize,
+    read_target,
+    resample_arc_length,
+    save_target,
+    timed_samples,
+)
 from .topology import Topology, Violation, are_isomorphic, canonical_form, validate_topology
 from .verify import Verification, verify
 
@@ -42,6 +55,7 @@ _LAZY = {
     "extract_linkage": "extract", "set_start": "extract",
     "add_topology_cut": "cuts",
     "refine": "refine", "RefineResult": "refine",
+    "match_timing": "timing", "MatchedTiming": "timing", "untimed_samples": "timing",
     "solve_nlp": "nlp", "NLPResult": "nlp",
     "find_incumbents": "incumbent", "fit_topology": "incumbent",
     "enumerate_topologies": "enumeration", "topologies_up_to": "enumeration",
@@ -64,13 +78,14 @@ __all__ = [
     "__version__",
     # errors
     "LinkageMicpError", "LinkageFormatError", "TargetCurveError", "OptionsError",
-    "SolverUnavailableError", "SolverError",
+    "SolverUnavailableError", "SolverError", "BudgetExceeded", "DependencyError", "OutputBusyError", "Interrupted",
     # model, kinematics, verification
     "Linkage", "Motor", "Node", "crank_angles", "dyad", "simulate", "Simulation", "AssemblyFailure",
     "trajectory_error", "TrajectoryError", "verify", "Verification",
     # topology, targets, references, pictures
     "Topology", "Violation", "validate_topology", "canonical_form", "are_isomorphic",
-    "load_target", "read_target", "save_target", "resample_arc_length", "normalize", "Normalization",
+    "load_target", "read_target", "save_target", "resample_arc_length", "timed_samples", "exact_tolerance",
+    "normalize", "Normalization",
     "four_bar", "jansen", "watt_six_bar", "random_linkage",
     "draw_linkage", "save_figure", "animate",
     # optimization (imported on first use)
