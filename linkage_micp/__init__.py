@@ -48,6 +48,7 @@ _LAZY = {
     "simulated_annealing": "baselines", "AnnealingResult": "baselines",
     "FixedCentre": "constraints", "FixedPivot": "constraints", "BoundedRegion": "constraints", "ForbiddenRegion": "constraints",
     "RodLengthLimits": "constraints", "SizeLimits": "constraints", "DesignConstraint": "constraints",
+    "sweep": "sweep", "SweepResult": "sweep", "load_grid": "sweep", "Runner": "runner",
 }
 
 

@@ -223,6 +223,7 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
                         help="up to K verified linkages of distinct topologies, written to DIR/1, DIR/2, ...")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="writes linkage.json, report.json, figure.png, animation.gif")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def _count(text: str) -> int | tuple[int | None, int | None]:
@@ -263,43 +264,18 @@ def _design_constraints(args: argparse.Namespace) -> list:
     return out
 
 
-class _ProgressLine:
-    """The live progress line of ``synth`` on stderr (redrawn in place on a terminal)."""
-
-    def __init__(self, stream: TextIO) -> None:
-        self.stream = stream
-        self.live = stream.isatty()
-
-    def __call__(self, stage: str, info: dict) -> None:
-        best = info.get("best_rms_rel")
-        bound, gap = info.get("bound"), info.get("gap")
-        text = (f"[{info['elapsed']:6.1f}s] {stage:<9} best verified rms_rel "
-                f"{'-' if best is None else f'{best:.3e}'}  MICP bound {'-' if bound is None else f'{bound:.4g}'}"
-                f"  gap {'-' if gap is None or not math.isfinite(gap) else f'{gap:.3g}'}")
-        if self.live:
-            self.stream.write("\r" + text[:120].ljust(120))
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.live:
-            self.stream.write("\n")
-
-
 @subcommand("synth", "synthesize a verified linkage that traces a target curve", _synth_arguments)
 def _synth(args: argparse.Namespace) -> int:
     from .synthesis import synthesize
 
+    from .progress import StageProgress
+
     target = load_target(args.target)
-    progress = _ProgressLine(sys.stderr)
-    try:
+    with StageProgress(args.time_limit, quiet=args.quiet) as progress:
         result = synthesize(target, max_nodes=args.max_nodes, pieces=args.pieces, solver=args.solver,
                             time_limit=args.time_limit, min_transmission_angle=math.radians(args.min_angle),
                             seed=args.seed, micp=not args.no_micp, constraints=_design_constraints(args),
                             solutions=args.solutions, progress=progress)
-    finally:
-        progress.close()
     written = result.save(args.out)
     print(result.summary())
     print("wrote " + ", ".join(str(p) for p in written.values()))
@@ -313,6 +289,54 @@ def _synth(args: argparse.Namespace) -> int:
               "(raise --time-limit or --max-nodes, or lower --min-angle)", file=sys.stderr)
         return 3
     return 0
+
+
+# -- sweep -------------------------------------------------------------------------------------
+def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
+    """``sweep TARGETS_DIR [--grid FILE] [--max-nodes K ...] --out DIR [--workers N | --scheduler ADDR]``."""
+    parser.add_argument("targets", type=Path, metavar="TARGETS_DIR", help="folder of target curves (x,y CSV)")
+    parser.add_argument("--grid", type=Path, metavar="FILE",
+                        help="settings to sweep: JSON list of objects or TOML [[settings]] tables, keys as "
+                             "synthesize's keywords (min_angle in degrees); see linkage_micp.sweep.load_grid")
+    parser.add_argument("--max-nodes", type=_positive_int, metavar="K", help="max_nodes of every settings")
+    parser.add_argument("--pieces", type=_positive_int, metavar="S", help="pieces of every settings")
+    parser.add_argument("--solver", choices=("highs", "scip", "gurobi"))
+    parser.add_argument("--time-limit", type=float, metavar="SECONDS", help="time_limit of every run")
+    parser.add_argument("--min-angle", type=float, metavar="DEG", help="minimum transmission angle (degrees)")
+    parser.add_argument("--seed", type=int)
+    parser.add_argument("--no-micp", action="store_true", help="incumbent engine and refinement only")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+                        help="DIR/<target>/<settings>/ per run, DIR/summary.csv, summary.md, grid.png")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive_int, metavar="N",
+                       help="worker processes of a local Dask cluster (default one per core; 1: serial, no Dask)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT|FILE",
+                       help="use the workers of a running Dask scheduler (its address or scheduler file)")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+@subcommand("sweep", "one synthesis per target and settings, in parallel, resumable", _sweep_arguments)
+def _sweep(args: argparse.Namespace) -> int:
+    """Run :func:`linkage_micp.sweep.sweep`; the command-line settings apply to every grid entry
+    that does not set them. Exit 0 when every run ended (with or without a linkage), 3 when some
+    raised (re-run the command to try them again)."""
+    from .sweep import load_grid, sweep
+
+    base = {key: value for key, value in (("max_nodes", args.max_nodes), ("pieces", args.pieces),
+                                          ("solver", args.solver), ("time_limit", args.time_limit),
+                                          ("min_angle", args.min_angle), ("seed", args.seed))
+            if value is not None}
+    if args.no_micp:
+        base["micp"] = False
+    grid = load_grid(args.grid) if args.grid is not None else [{}]
+    result = sweep(args.targets, [{**base, **entry} for entry in grid], out=args.out, workers=args.workers,
+                   scheduler=args.scheduler, quiet=args.quiet)
+    ok = sum(row["status"] == "ok" for row in result.rows)
+    print(f"{len(result.rows)} runs, {ok} with a verified linkage; wrote "
+          + ", ".join(str(p) for p in result.files.values()))
+    for row in result.failed:
+        print(f"{PROG}: error: {row['target']}/{row['settings']} failed: {row['message']}", file=sys.stderr)
+    return 3 if result.failed else 0
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,191 @@
+"""One runner for independent tasks: in-process, on a local Dask cluster, or on a running one.
+
+A *task* is a pure function of picklable inputs (a target, options, a topology, a seed): the
+runner calls ``fn(task)`` once per task and hands back ``(task_key, result)`` pairs. Seeds travel
+inside the tasks, never per worker, so the results do not depend on how many workers there are
+or which worker ran what.
+
+- ``Runner(workers=1)``: a plain serial loop in this process, without Dask in the way.
+- ``Runner()`` (``workers=None``) or ``Runner(workers=n)``: a :class:`distributed.LocalCluster`
+  of ``n`` (default: one per core) single-threaded worker processes, started on entry and
+  stopped on exit.
+- ``Runner(scheduler="tcp://HOST:PORT")`` or ``Runner(scheduler="scheduler.json")``: the
+  workers of a running cluster (``dask scheduler`` / ``dask worker``, dask-jobqueue,
+  dask-kubernetes; ``docs/scaling.md``). The workers must import the same ``linkage_micp``.
+
+Dask is imported only when a cluster is used. A worker lost in the middle of a task is replaced
+and its tasks re-run by the scheduler; :meth:`Runner.map` yields every result once::
+
+    with Runner(workers=2) as runner:
+        for key, result in runner.map(fn, {"a": task_a, "b": task_b}):
+            ...
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import uuid
+from collections.abc import Callable, Hashable, Iterator, Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any, TypeVar
+
+from .errors import OptionsError
+
+__all__ = ["Runner", "ResultCallback", "dask_available"]
+
+K = TypeVar("K", bound=Hashable)
+T = TypeVar("T")
+R = TypeVar("R")
+
+ResultCallback = Callable[[Any, Any], None]
+"""Progress callback of :meth:`Runner.map`: ``progress(task_key, result)`` after each task."""
+
+CONNECT_TIMEOUT = "20s"
+"""How long :class:`Runner` waits for a running scheduler to answer."""
+
+
+def dask_available() -> bool:
+    """True when ``dask.distributed`` can be imported (the ``dask`` extra is installed)."""
+    return importlib.util.find_spec("distributed") is not None
+
+
+class Runner:
+    """Runs ``fn(task)`` over independent tasks: serially, on a local cluster, or on a running one.
+
+    ``workers``: ``1`` for the serial loop, ``n >= 2`` for a local cluster of ``n``
+    single-threaded worker processes, ``None`` for one per core (serial when Dask is not
+    installed or there is one core). ``scheduler``: the address ``tcp://HOST:PORT`` of a running
+    scheduler or the path of its scheduler file (then ``workers`` must be ``None``).
+    Use it as a context manager; the cluster lives from ``__enter__`` to ``__exit__``.
+    """
+
+    def __init__(self, workers: int | None = None, scheduler: str | Path | None = None) -> None:
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise OptionsError(f"workers must be a positive integer or None (one per core), got {workers!r}")
+        if scheduler is not None and workers is not None:
+            raise OptionsError(f"give workers ({workers}) or scheduler ({scheduler!r}), not both: the workers "
+                               "of a running scheduler are its own")
+        self.scheduler = None if scheduler is None else str(scheduler)
+        if workers is None and scheduler is None:
+            cores = os.cpu_count() or 1
+            workers = cores if cores > 1 and dask_available() else 1
+        self.workers = workers
+        if self.parallel and not dask_available():
+            raise OptionsError(f"{self._wanted()} needs Dask: pip install 'linkage_micp[dask]', "
+                               "or use workers=1 for a serial run")
+        self._client: Any = None
+        self._cluster: Any = None
+
+    @property
+    def parallel(self) -> bool:
+        """True when tasks go to Dask workers (a local cluster or a running scheduler)."""
+        return self.scheduler is not None or (self.workers or 1) > 1
+
+    @property
+    def dashboard(self) -> str | None:
+        """The Dask dashboard's address, when there is a cluster with a dashboard."""
+        if self._client is None:
+            return None
+        link = self._client.dashboard_link
+        return link if link and importlib.util.find_spec("bokeh") is not None else None
+
+    def describe(self) -> str:
+        """One line: where the tasks run (and the dashboard's address when there is one)."""
+        if not self.parallel:
+            return "serial run in this process"
+        if self._client is None:
+            return self._wanted()
+        count = len(self._client.scheduler_info()["workers"])
+        where = f"scheduler {self.scheduler}" if self.scheduler else "a local Dask cluster"
+        board = self.dashboard
+        return f"{count} Dask worker(s) of {where}" + (f"; dashboard {board}" if board else "")
+
+    def _wanted(self) -> str:
+        """What was asked for, in words."""
+        if self.scheduler is not None:
+            return f"the Dask scheduler {self.scheduler}"
+        return f"{self.workers} worker processes"
+
+    def __enter__(self) -> Runner:
+        if self.parallel:
+            self._client = self._connect()
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Disconnect from the scheduler and stop the local cluster, if any."""
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def _connect(self) -> Any:
+        """A ``distributed.Client``: of a new local cluster, or of the running scheduler."""
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        if self.scheduler is None:
+            self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                         silence_logs=logging.ERROR)
+            return Client(self._cluster)
+        try:
+            if "://" in self.scheduler:
+                return Client(self.scheduler, timeout=CONNECT_TIMEOUT)
+            if not Path(self.scheduler).is_file():
+                raise OptionsError(f"scheduler {self.scheduler!r} is neither an address tcp://HOST:PORT nor an "
+                                   "existing scheduler file (dask scheduler --scheduler-file PATH writes one)")
+            return Client(scheduler_file=self.scheduler, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError) as exc:
+            raise OptionsError(f"no Dask scheduler answers at {self.scheduler!r} ({exc}); start one with "
+                               "`dask scheduler` (and `dask worker ADDRESS`) or fix the address") from None
+
+    def map(self, fn: Callable[[T], R], tasks: Mapping[K, T],
+            progress: ResultCallback | None = None) -> Iterator[tuple[K, R]]:
+        """``(key, fn(task))`` for every item of ``tasks``, in completion order (task order when
+        serial); ``progress(key, result)`` after each. An exception raised by ``fn`` is raised
+        here (the other tasks are cancelled): a task that may fail should return its failure."""
+        if not self.parallel:
+            for key, task in tasks.items():
+                result = fn(task)
+                if progress is not None:
+                    progress(key, result)
+                yield key, result
+            return
+        if self._client is None:
+            raise OptionsError("Runner.map on a cluster needs the runner entered: use `with Runner(...) as runner:`")
+        yield from self._map_dask(fn, tasks, progress)
+
+    def _map_dask(self, fn: Callable[[T], R], tasks: Mapping[K, T],
+                  progress: ResultCallback | None) -> Iterator[tuple[K, R]]:
+        """:meth:`map` on the cluster: one future per task, gathered as they complete."""
+        from distributed import as_completed
+
+        batch = uuid.uuid4().hex[:8]
+        keys = list(tasks)
+        names = [f"{getattr(fn, '__name__', 'task')}-{batch}-{i}" for i in range(len(keys))]
+        futures = self._client.map(fn, [tasks[k] for k in keys], key=names, pure=False)
+        owner = {future.key: key for future, key in zip(futures, keys)}
+        try:
+            for future in as_completed(futures):
+                result = future.result()
+                key = owner[future.key]
+                if progress is not None:
+                    progress(key, result)
+                yield key, result
+                future.release()
+        finally:
+            self._client.cancel(futures)
+
+    def map_ordered(self, fn: Callable[[T], R], tasks: Mapping[K, T],
+                    progress: ResultCallback | None = None) -> list[tuple[K, R]]:
+        """:meth:`map`, returned as a list in the order of ``tasks`` once every task is done."""
+        done = dict(self.map(fn, tasks, progress))
+        return [(key, done[key]) for key in tasks]
