@@ -1,5 +1,6 @@
 """Shared helpers of the paper-evaluation scripts (compare_methods, certificates, convergence,
-gallery_grid): the gallery, the machine, exact scoring, markdown tables and result files.
+gallery_grid, synth_acceptance): the gallery, the machine, exact scoring, markdown tables, result
+files, and the runner their independent runs go through (``--workers N`` / ``--scheduler ADDR``).
 
 Every number these scripts report is measured by them; nothing here is edited by hand. Scores are
 the exact ones of :func:`linkage_micp.verify.verify`: the linkage is re-simulated over the dense
@@ -9,10 +10,13 @@ larger side of the target's bounding box (``shared/linkage-format.md``).
 
 from __future__ import annotations
 
+import argparse
+import functools
 import json
 import math
 import os
 import platform
+import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -23,6 +27,8 @@ from typing import Any
 import numpy as np
 
 from linkage_micp.linkage import Linkage
+from linkage_micp.progress import TaskProgress
+from linkage_micp.runner import Runner
 from linkage_micp.synthesis import SynthesisResult
 from linkage_micp.target import load_target
 from linkage_micp.verify import verify
@@ -193,3 +199,31 @@ def _json_default(v: Any) -> Any:
     if isinstance(v, np.ndarray):
         return v.tolist()
     raise TypeError(f"cannot write {type(v).__name__} to JSON")
+
+
+def add_runner_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--workers N`` (default 1: serial, in this process) or ``--scheduler ADDR``: where the
+    script's independent runs go (:class:`linkage_micp.runner.Runner`). Separately started
+    workers need ``benchmarks/`` and the repository on their ``PYTHONPATH``."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=1, metavar="N",
+                       help="runs in parallel on a local Dask cluster of N worker processes (default 1: serial); "
+                            "the runs' wall-time budgets then share the machine's cores")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT|FILE", help="the workers of a running Dask scheduler")
+
+
+def run_tasks(args: argparse.Namespace, fn: Callable[..., Any], tasks: Mapping[Any, Sequence[Any]],
+              describe: Callable[[Any], str] = str) -> list[Any]:
+    """``fn(*task)`` for every task (independent runs, each seeded by its arguments) through the
+    runner of ``--workers``/``--scheduler``; the results in the order of ``tasks``. One progress
+    line per finished run on stdout: runs done, its key and ``describe(result)``."""
+    with Runner(workers=None if args.scheduler else args.workers, scheduler=args.scheduler) as runner:
+        print(f"{len(tasks)} runs: {runner.describe()}", flush=True)
+        with TaskProgress(len(tasks), label="runs", describe=describe, stream=sys.stdout) as progress:
+            done = runner.map_ordered(functools.partial(_apply, fn), tasks, progress)
+    return [result for _, result in done]
+
+
+def _apply(fn: Callable[..., Any], task: Sequence[Any]) -> Any:
+    """``fn(*task)``: one run (module level, so that workers can unpickle it)."""
+    return fn(*task)

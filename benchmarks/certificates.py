@@ -16,6 +16,7 @@ Usage::
 
     python benchmarks/certificates.py --quick     # 3 targets, 30 s each
     python benchmarks/certificates.py             # the whole gallery, 600 s each
+    python benchmarks/certificates.py --workers 2 # the targets two at a time (linkage_micp.runner)
 
 Writes ``benchmarks/results/certificates[_<variant>].{md,json}`` (variants as in ``compare_methods.py``).
 """
@@ -26,8 +27,9 @@ import argparse
 import math
 import sys
 
-from _common import (QUICK_TARGETS, command, finish_machine, fmt, gallery, machine, machine_line, micp_rounds,
-                     render_results, score, table, timed, variant, write_results)
+from _common import (QUICK_TARGETS, add_runner_arguments, command, finish_machine, fmt, gallery, machine,
+                     machine_line, micp_rounds, render_results, run_tasks, score, table, timed, variant,
+                     write_results)
 from linkage_micp.synthesis import synthesize
 
 CERTIFY_TOLERANCE = 1e-6
@@ -50,6 +52,12 @@ def certify(name: str, points, K: int, S: int, budget: float, seed: int, anchor_
             "micp_nodes": sum(x["nodes"] or 0 for x in rounds), "rounds": rounds,
             "statuses": [x["status"] for x in rounds], "stage_times": r.stage_times,
             "bound_statement": r.bound_statement, "settings": r.settings, "log": r.log}
+
+
+def progress_line(row: dict) -> str:
+    """What one certificate run found, on one line."""
+    return (f"{' / '.join(row['statuses']) or 'no MICP':<20} bound {fmt(row['bound'])} "
+            f"gap {fmt(row['gap'])} certified {row['certified']} {row['wall']:.1f} s")
 
 
 def markdown(rows: list[dict], args: argparse.Namespace, info: dict) -> list[str]:
@@ -89,6 +97,7 @@ def main() -> None:
                     help="MICPOptions.anchor_cuts (default fixed); other values name their own result files")
     ap.add_argument("--render", action="store_true",
                     help="no runs: rewrite the markdown of this variant from its JSON (after a change of the tables)")
+    add_runner_arguments(ap)
     args = ap.parse_args()
     default_time = 30.0 if args.quick else 600.0
     args.time = args.time or default_time
@@ -100,12 +109,9 @@ def main() -> None:
         render_results("certificates", name, args, markdown)
         return
     info = machine()
-    rows = []
-    for g in gallery(args.targets or (QUICK_TARGETS[:3] if args.quick else None)):
-        row = certify(g.name, g.points, g.K, g.S, args.time, args.seed, args.anchor_cuts)
-        print(f"{g.name:<18} {' / '.join(row['statuses']) or 'no MICP':<20} bound {fmt(row['bound'])} "
-              f"gap {fmt(row['gap'])} certified {row['certified']} {row['wall']:.1f} s", flush=True)
-        rows.append(row)
+    tasks = {g.name: (g.name, g.points, g.K, g.S, args.time, args.seed, args.anchor_cuts)
+             for g in gallery(args.targets or (QUICK_TARGETS[:3] if args.quick else None))}
+    rows = run_tasks(args, certify, tasks, describe=progress_line)
     info = finish_machine(info)
     write_results("certificates", name, markdown(rows, args, info),
                   {"machine": info, "command": args.command, "variant": name, "time_per_target": args.time,

@@ -23,6 +23,7 @@ Usage::
     python benchmarks/compare_methods.py --quick      # 4 targets, 20 s per method and target
     python benchmarks/compare_methods.py              # the whole gallery, 120 s each
     python benchmarks/compare_methods.py --quick --render   # rewrite the tables from the JSON
+    python benchmarks/compare_methods.py --workers 2        # (target, method) runs two at a time
 
 Writes ``benchmarks/results/compare_methods[_<variant>].{md,json}`` and every answer as a
 ``linkage-micp/1`` JSON under ``benchmarks/results/linkages/<variant>/<target>_<method>.json``
@@ -40,8 +41,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from _common import (BENCH, QUICK_TARGETS, RESULTS, GalleryTarget, command, finish_machine, fmt, gallery, machine,
-                     machine_line, micp_rounds, render_results, score, table, timed, variant, write_results)
+from _common import (BENCH, QUICK_TARGETS, RESULTS, GalleryTarget, add_runner_arguments, command, finish_machine,
+                     fmt, gallery, machine, machine_line, micp_rounds, render_results, run_tasks, score, table,
+                     timed, variant, write_results)
 from linkage_micp.baselines import simulated_annealing
 from linkage_micp.kinematics import crank_angles, dyad
 from linkage_micp.linkage import Linkage, Motor, Node
@@ -250,6 +252,18 @@ def markdown(rows: list[dict], args: argparse.Namespace, info: dict) -> list[str
     return lines
 
 
+def measure(g: GalleryTarget, method: str, budget: float, seed: int) -> tuple[Linkage | None, dict]:
+    """One method on one target (one independent run): its answer and its exact score."""
+    (linkage, extra), wall = timed(RUNNERS[method], g, budget, seed)
+    return linkage, {**score(linkage, g.points), "wall": wall, "extra": extra}
+
+
+def progress_line(run: tuple[Linkage | None, dict]) -> str:
+    """One run's score on one line."""
+    res = run[1]
+    return f"rms_rel {fmt(res['rms_rel']):>9} valid {res['valid']!s:<5} {res['wall']:6.1f} s"
+
+
 def save_linkage(linkage: Linkage | None, name: str, target: str, method: str) -> str | None:
     """Write one answer under ``results/linkages/<name>/``; its path relative to ``benchmarks/``."""
     if linkage is None:
@@ -268,6 +282,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--render", action="store_true",
                     help="no runs: rewrite the markdown of this variant from its JSON (after a change of the tables)")
+    add_runner_arguments(ap)
     args = ap.parse_args()
     default_time = 20.0 if args.quick else 120.0
     args.time = args.time or default_time
@@ -278,15 +293,14 @@ def main() -> None:
         render_results("compare_methods", name, args, markdown)
         return
     info = machine()
+    tasks = {f"{g.name} {method}": (g, method, args.time, args.seed) for g in targets for method in METHODS}
+    runs = iter(run_tasks(args, measure, tasks, describe=progress_line))
     rows = []
     for g in targets:
         row = {"target": g.name, "K": g.K, "S": g.S, "T": g.T}
         for method in METHODS:
-            (linkage, extra), wall = timed(RUNNERS[method], g, args.time, args.seed)
-            row[method] = {**score(linkage, g.points), "wall": wall, "extra": extra,
-                           "linkage": save_linkage(linkage, name, g.name, method)}
-            print(f"{g.name:<18} {method:<10} rms_rel {fmt(row[method]['rms_rel']):>9} "
-                  f"valid {row[method]['valid']!s:<5} {wall:6.1f} s", flush=True)
+            linkage, result = next(runs)
+            row[method] = {**result, "linkage": save_linkage(linkage, name, g.name, method)}
         row["best"] = winners(row)
         rows.append(row)
     info = finish_machine(info)

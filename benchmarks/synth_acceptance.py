@@ -2,13 +2,13 @@
 
 For each K in 4, 5, 6 and several seeds: a random K-node linkage (`references.random_linkage`)
 placed at an arbitrary scale (1 to 300) and position (up to 1e4 from the origin), sampled at
-T in 10..16 equal crank steps, is written as a target CSV; then the installed command
-`linkage-micp synth TARGET.csv --max-nodes K --out DIR` runs in a subprocess (default time
-limit), and its `linkage.json` is re-simulated by the independent simulator of
+T in 10..16 equal crank steps, is written as a target CSV; then the command
+`linkage-micp synth TARGET.csv --max-nodes K --out DIR` (run as `python -m linkage_micp.cli` by
+this script's interpreter) runs in a subprocess (default time limit), and its `linkage.json` is re-simulated by the independent simulator of
 `tests/independent_sim.py` (written only from shared/linkage-format.md). Goal: every run returns
 within 60 s with a linkage that assembles over the full cycle with rms_rel < 1e-4.
 
-    .venv/bin/python benchmarks/synth_acceptance.py [--seeds 5] [--out benchmarks/results]
+    .venv/bin/python benchmarks/synth_acceptance.py [--seeds 5] [--out benchmarks/results] [--workers 2]
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
+from _common import add_runner_arguments, run_tasks  # noqa: E402
 from independent_sim import end_effector_path, simulate_document  # noqa: E402
 
 from linkage_micp.references import random_linkage  # noqa: E402
@@ -43,7 +44,7 @@ def case(k: int, seed: int, folder: Path) -> dict:
     csv = save_target(folder / f"k{k}_s{seed}.csv", target)
     out = folder / f"k{k}_s{seed}"
     started = time.perf_counter()
-    run = subprocess.run([str(ROOT / ".venv/bin/linkage-micp"), "synth", str(csv), "--max-nodes", str(k),
+    run = subprocess.run([sys.executable, "-m", "linkage_micp.cli", "synth", str(csv), "--max-nodes", str(k),
                           "--out", str(out)], capture_output=True, text=True)
     wall = time.perf_counter() - started
     row = {"K": k, "seed": seed, "T": samples, "scale": scale, "exit": run.returncode, "wall_s": wall}
@@ -64,13 +65,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    add_runner_arguments(parser)
     args = parser.parse_args()
-    rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for k in (4, 5, 6):
-            for seed in range(args.seeds):
-                rows.append(case(k, seed, Path(tmp)))
-                print(json.dumps(rows[-1]), flush=True)
+        tasks = {f"k{k}_s{seed}": (k, seed, Path(tmp)) for k in (4, 5, 6) for seed in range(args.seeds)}
+        rows = run_tasks(args, case, tasks, describe=json.dumps)
     ok = [r for r in rows if r["exit"] == 0 and r["assembles"] and r["rms_rel"] < 1e-4 and r["wall_s"] < 60]
     lines = ["# `linkage-micp synth` acceptance (random K-node targets, default time limit)", "",
              f"command: `.venv/bin/python benchmarks/synth_acceptance.py --seeds {args.seeds}`", "",

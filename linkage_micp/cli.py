@@ -332,7 +332,7 @@ def _sweep(args: argparse.Namespace) -> int:
     result = sweep(args.targets, [{**base, **entry} for entry in grid], out=args.out, workers=args.workers,
                    scheduler=args.scheduler, quiet=args.quiet)
     ok = sum(row["status"] == "ok" for row in result.rows)
-    print(f"{len(result.rows)} runs, {ok} with a verified linkage; wrote "
+    print(f"{len(result.rows)} run(s), {ok} with a verified linkage; wrote "
           + ", ".join(str(p) for p in result.files.values()))
     for row in result.failed:
         print(f"{PROG}: error: {row['target']}/{row['settings']} failed: {row['message']}", file=sys.stderr)

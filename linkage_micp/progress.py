@@ -24,11 +24,14 @@ __all__ = ["StageProgress", "TaskProgress"]
 
 
 class _Display:
-    """A tqdm bar on a terminal, one line per update elsewhere, nothing when quiet."""
+    """A tqdm bar on a terminal, one line per update elsewhere, nothing when quiet
+    (``keep_lines``: on a terminal too, each update's line is written above the bar)."""
 
-    def __init__(self, total: float, *, initial: float = 0, unit: str, stream: TextIO | None, quiet: bool) -> None:
+    def __init__(self, total: float, *, initial: float = 0, unit: str, stream: TextIO | None, quiet: bool,
+                 keep_lines: bool = False) -> None:
         self.stream = sys.stderr if stream is None else stream
         self.quiet = quiet
+        self.keep_lines = keep_lines
         self.bar = None
         if not quiet and self.stream.isatty():
             from tqdm import tqdm
@@ -37,13 +40,16 @@ class _Display:
                             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} {unit} [{elapsed}] {postfix}")
 
     def show(self, position: float, postfix: str, line: str) -> None:
-        """Move the bar to ``position`` with ``postfix``, or write ``line``."""
+        """Move the bar to ``position`` with ``postfix`` (writing ``line`` above it when lines
+        are kept), or write ``line``."""
         if self.quiet:
             return
         if self.bar is None:
             self.stream.write(line + "\n")
             self.stream.flush()
             return
+        if self.keep_lines:
+            self.bar.write(line, file=self.stream)
         self.bar.n = min(position, self.bar.total)
         self.bar.set_postfix_str(postfix, refresh=False)
         self.bar.refresh()
@@ -83,13 +89,13 @@ class StageProgress(_Display):
 class TaskProgress(_Display):
     """``progress(key, result)`` for :meth:`~linkage_micp.runner.Runner.map`: tasks done of
     ``total`` (``done`` of them before the first update, e.g. runs resumed from disk), each
-    result described by ``describe(result)``, and the least ``score(result)`` so far (None: no
-    score) named ``score_name``."""
+    result described by ``describe(result)`` on a line of its own, and the least
+    ``score(result)`` so far (None: no score) named ``score_name``."""
 
     def __init__(self, total: int, *, done: int = 0, label: str = "tasks",
                  describe: Callable[[Any], str] = str, score: Callable[[Any], float | None] | None = None,
                  score_name: str = "score", stream: TextIO | None = None, quiet: bool = False) -> None:
-        super().__init__(total, initial=done, unit=label, stream=stream, quiet=quiet)
+        super().__init__(total, initial=done, unit=label, stream=stream, quiet=quiet, keep_lines=True)
         self.total, self.done = total, done
         self.label = label
         self.describe, self.score, self.score_name = describe, score, score_name

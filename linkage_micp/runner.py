@@ -26,6 +26,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import uuid
+import warnings
 from collections.abc import Callable, Hashable, Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
@@ -133,8 +134,10 @@ class Runner:
         from distributed import Client, LocalCluster
 
         if self.scheduler is None:
-            self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                         silence_logs=logging.ERROR)
+            with warnings.catch_warnings():   # a busy dashboard port: another is taken, describe() names it
+                warnings.filterwarnings("ignore", message="Port .* is already in use")
+                self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                             silence_logs=logging.ERROR)
             return Client(self._cluster)
         try:
             if "://" in self.scheduler:

@@ -1,0 +1,77 @@
+"""The runner: serial loop and Dask cluster give the same results, in the order promised."""
+
+from __future__ import annotations
+
+import logging
+import os
+
+import numpy as np
+import pytest
+
+from linkage_micp.errors import OptionsError
+from linkage_micp.runner import Runner
+
+distributed = pytest.importorskip("distributed")
+
+
+def draw(seed: int) -> float:
+    """A task whose result depends only on its seed."""
+    return float(np.random.default_rng(seed).normal())
+
+
+def fail_on_three(value: int) -> int:
+    if value == 3:
+        raise ValueError("three is not allowed")
+    return value
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A small local cluster of two single-threaded worker processes, shared by this module."""
+    with distributed.LocalCluster(processes=True, n_workers=2, threads_per_worker=1, dashboard_address=None,
+                                  silence_logs=logging.ERROR) as local:
+        yield local
+
+
+def test_serial_runs_in_process_in_task_order_with_progress():
+    seen = []
+    with Runner(workers=1) as runner:
+        assert not runner.parallel and runner.dashboard is None
+        out = list(runner.map(lambda x: (x, os.getpid()), {"b": 2, "a": 1}, progress=lambda k, r: seen.append(k)))
+    assert [k for k, _ in out] == ["b", "a"] == seen
+    assert all(pid == os.getpid() for _, (_, pid) in out)
+
+
+def test_cluster_gives_the_serial_results(cluster):
+    tasks = {f"seed{s}": s for s in range(12)}
+    with Runner(workers=1) as serial:
+        expected = serial.map_ordered(draw, tasks)
+    seen = []
+    with Runner(scheduler=cluster.scheduler_address) as runner:
+        assert runner.parallel and "2 Dask worker(s)" in runner.describe()
+        unordered = dict(runner.map(draw, tasks, progress=lambda k, r: seen.append(k)))
+        ordered = runner.map_ordered(draw, tasks)
+    assert ordered == expected and unordered == dict(expected)
+    assert sorted(seen) == sorted(tasks)
+
+
+def test_local_cluster_runs_tasks_in_worker_processes():
+    with Runner(workers=2) as runner:
+        pids = {pid for _, pid in runner.map(lambda _: os.getpid(), {i: i for i in range(4)})}
+    assert os.getpid() not in pids
+
+
+def test_a_failing_task_raises_its_error(cluster):
+    with Runner(scheduler=cluster.scheduler_address) as runner, pytest.raises(ValueError, match="three"):
+        runner.map_ordered(fail_on_three, {i: i for i in range(5)})
+
+
+def test_bad_options_say_what_to_do(tmp_path):
+    with pytest.raises(OptionsError, match="positive integer"):
+        Runner(workers=0)
+    with pytest.raises(OptionsError, match="not both"):
+        Runner(workers=2, scheduler="tcp://127.0.0.1:1")
+    with pytest.raises(OptionsError, match="scheduler file"), Runner(scheduler=tmp_path / "missing.json"):
+        pass
+    with pytest.raises(OptionsError, match="runner entered"):
+        next(Runner(workers=2).map(draw, {0: 0}))
