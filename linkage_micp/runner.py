@@ -87,10 +87,9 @@ class Runner:
     @property
     def dashboard(self) -> str | None:
         """The Dask dashboard's address, when there is a cluster with a dashboard."""
-        if self._client is None:
+        if self._client is None or "dashboard" not in self._client.scheduler_info().get("services", {}):
             return None
-        link = self._client.dashboard_link
-        return link if link and importlib.util.find_spec("bokeh") is not None else None
+        return self._client.dashboard_link
 
     def describe(self) -> str:
         """One line: where the tasks run (and the dashboard's address when there is one)."""
