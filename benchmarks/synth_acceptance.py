@@ -4,9 +4,11 @@ For each K in 4, 5, 6 and several seeds: a random K-node linkage (`references.ra
 placed at an arbitrary scale (1 to 300) and position (up to 1e4 from the origin), sampled at
 T in 10..16 equal crank steps, is written as a target CSV; then the command
 `linkage-micp synth TARGET.csv --max-nodes K --out DIR` (run as `python -m linkage_micp.cli` by
-this script's interpreter) runs in a subprocess (default time limit), and its `linkage.json` is re-simulated by the independent simulator of
-`tests/independent_sim.py` (written only from shared/linkage-format.md). Goal: every run returns
-within 60 s with a linkage that assembles over the full cycle with rms_rel < 1e-4.
+this script's interpreter) runs in a subprocess (default time limit), and its `linkage.json` is
+re-simulated by the independent simulator of `tests/independent_sim.py` (written only from
+shared/linkage-format.md). Goal: every run returns within 60 s with a linkage that assembles over
+the full cycle with rms_rel < 1e-4. The cases run as tasks of `linkage_micp.runner.Runner`
+(`--workers N` runs N at once; their 60 s then share the machine's cores).
 
     .venv/bin/python benchmarks/synth_acceptance.py [--seeds 5] [--out benchmarks/results] [--workers 2]
 """

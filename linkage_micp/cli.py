@@ -10,9 +10,9 @@ the parser from the registry, so a new subcommand is one decorated function::
 
 Exit codes: ``0`` on success, ``1`` when an input is bad (missing file, malformed JSON or CSV,
 any :class:`~linkage_micp.errors.LinkageMicpError`), ``2`` for a bad command line, ``3`` when
-``synth`` finds no verified linkage in its time limit, ``4`` when ``synth`` proves its design
-constraints infeasible (the message names the conflicting ones). Errors are one line on stderr,
-``linkage-micp: error: ...``.
+``synth`` finds no verified linkage in its time limit (or when runs of ``sweep`` raised), ``4``
+when ``synth`` proves its design constraints infeasible (the message names the conflicting ones).
+Errors are one line on stderr, ``linkage-micp: error: ...``.
 """
 
 from __future__ import annotations
@@ -266,9 +266,8 @@ def _design_constraints(args: argparse.Namespace) -> list:
 
 @subcommand("synth", "synthesize a verified linkage that traces a target curve", _synth_arguments)
 def _synth(args: argparse.Namespace) -> int:
-    from .synthesis import synthesize
-
     from .progress import StageProgress
+    from .synthesis import synthesize
 
     target = load_target(args.target)
     with StageProgress(args.time_limit, quiet=args.quiet) as progress:

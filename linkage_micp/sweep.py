@@ -70,7 +70,7 @@ _SAFE = re.compile(r"[^A-Za-z0-9._=,+-]")
 _MAX_NAME = 100
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SweepRun:
     """One task of a sweep: a target, one settings dict and the folder its files go to."""
 
@@ -184,16 +184,18 @@ def run_one(run: SweepRun) -> dict[str, Any]:
     function of :func:`sweep`: it never raises, a failure is returned as a row)."""
     from .synthesis import synthesize
 
-    row: dict[str, Any] = {"target": run.target, "settings": run.settings}
     started = time.perf_counter()
     try:
         result = synthesize(run.points, **synthesize_keywords(run.options))
         result.save(run.folder)
     except Exception as exc:  # noqa: BLE001 - a failed run is recorded, the sweep goes on
-        return {**row, **_empty_row(), "status": "failed", "wall_time": time.perf_counter() - started,
-                "message": " ".join(f"{type(exc).__name__}: {exc}".split())}
-    row.update(_result_row(result), wall_time=time.perf_counter() - started)
-    _write_atomically(Path(run.folder) / FINISHED, json.dumps({**row, "options": dict(run.options)}, indent=1))
+        outcome = {**_empty_row(), "status": "failed", "message": " ".join(f"{type(exc).__name__}: {exc}".split())}
+    else:
+        outcome = _result_row(result)
+    row = {"target": run.target, "settings": run.settings, **outcome, "wall_time": time.perf_counter() - started}
+    row = {key: row[key] for key in COLUMNS}
+    if row["status"] != "failed":
+        _write_atomically(Path(run.folder) / FINISHED, json.dumps({**row, "options": dict(run.options)}, indent=1))
     return row
 
 
@@ -372,11 +374,12 @@ def draw_grid(rows: Sequence[Mapping[str, Any]], runs: Sequence[SweepRun], path:
         if row["status"] == "ok" and linkage_file.is_file():
             draw_linkage(Linkage.load(linkage_file), ax=ax, target=run.points, labels=False,
                          title=f"{title}\nrms_rel {row['rms_rel']:.2e}")
+            ax.title.set_fontsize(8)
             if ax.get_legend() is not None:
                 ax.get_legend().remove()
         else:
             ax.set_axis_off()
-            ax.set_title(title, fontsize=9)
+            ax.set_title(title, fontsize=8)
             ax.text(0.5, 0.5, row["status"], ha="center", va="center", transform=ax.transAxes, color="#c0392b")
     fig.savefig(path, dpi=80)
     return path
