@@ -20,6 +20,8 @@ nav:
       - A block of your own: tutorials/03_custom_block.py
       - Several answers: tutorials/04_several_answers.py
       - Reading a certificate: tutorials/05_reading_a_certificate.py
+  - Targets without timing: timing.md
+  - Scaling out: scaling.md
   - Architecture: architecture.md
   - API reference:
       - api/index.md
@@ -28,6 +30,7 @@ nav:
       - Targets and figures: api/targets.md
       - The MICP: api/micp.md
       - Engines: api/engines.md
+      - Scale-out: api/scale-out.md
       - Errors: api/errors.md
 
 markdown_extensions:
