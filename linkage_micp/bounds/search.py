@@ -1,0 +1,254 @@
+"""Spatial branch-and-bound over the continuous parameters of one topology (one subtree).
+
+A :class:`Layout` lists a topology's parameters: the crank ``(cx, cy, r, phi)``, the position of
+every fixed node and the two rod lengths of every movable node; the crank direction ``g`` and the
+movable nodes' orientations are fixed per subtree (:class:`Task`). A box of parameters is
+bounded below by ``sum_d dist(q_d, S_d)^2``, ``S_d`` the end effector's enclosure at sample
+``d`` (:mod:`.enclosure`, propagated dyad by dyad in the topology's order); box centres
+evaluated exactly, and the best of each batch polished by local least squares, give attained
+errors of linkages of the class (upper bounds). A box is pruned when its bound reaches the
+threshold ``min(cutoff, upper / (1 + rel_tol) - abs_tol)``. The search is depth first in
+vectorized batches; the budget is counted in boxes and wall time only stops it, so a task's
+numbers depend on its inputs alone.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..kinematics import crank_angles, dyad
+from ..linkage import FIXED, MOTOR, MOVABLE, Linkage, Motor, Node
+from ..topology import Topology
+from .enclosure import dyad_disk, dyad_set, fixed_disk, motor_disk, nearest_distance, outside_box
+
+__all__ = ["Layout", "Task", "TaskResult", "box_bounds", "evaluate", "run_task"]
+
+BATCH = 2048
+"""Boxes bounded at once."""
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The continuous parameters of ``topology``: ``start[i]`` is the first column of node
+    ``i``'s parameters (fixed: ``x, y``; movable: ``l1, l2``; the motor node's are the crank's
+    columns 0-3, ``cx, cy, r, phi``)."""
+
+    topology: Topology
+
+    @property
+    def start(self) -> tuple[int, ...]:
+        out, column = [], 4
+        for kind in self.topology.kinds:
+            out.append(0 if kind == MOTOR else column)
+            column += 0 if kind == MOTOR else 2
+        return tuple(out)
+
+    @property
+    def dims(self) -> int:
+        return 4 + 2 * sum(kind != MOTOR for kind in self.topology.kinds)
+
+    @property
+    def movable(self) -> tuple[int, ...]:
+        return tuple(i for i, kind in enumerate(self.topology.kinds) if kind == MOVABLE)
+
+    def initial_box(self, box: float, min_length: float) -> tuple[np.ndarray, np.ndarray]:
+        """The whole class: centre and fixed nodes in ``[-box, box]^2``, crank radius and rods in
+        ``[min_length, 2 sqrt(2) box]`` (no two points of the box are farther apart), phase in
+        ``[0, 2 pi]``."""
+        longest = 2 * math.sqrt(2) * box
+        lo, hi = [-box, -box, min_length, 0.0], [box, box, longest, 2 * math.pi]
+        for kind in self.topology.kinds[1:]:
+            lo += [-box, -box] if kind == FIXED else [min_length, min_length]
+            hi += [box, box] if kind == FIXED else [longest, longest]
+        return np.array(lo), np.array(hi)
+
+    def split_weights(self, hi: np.ndarray) -> np.ndarray:
+        """How far a unit of each parameter moves the nodes (the phase moves the pin by ``r``)."""
+        weights = np.ones_like(hi)
+        weights[:, 3] = hi[:, 2]
+        return weights
+
+    def linkage(self, x: np.ndarray, direction: int, orientations: tuple[int, ...]) -> Linkage:
+        """The linkage of parameters ``x`` (normalized units)."""
+        t, ids = self.topology, [f"n{i}" for i in range(self.topology.size)]
+        nodes, sign = [], dict(zip(self.movable, orientations))
+        for i, kind in enumerate(t.kinds):
+            s = self.start[i]
+            if kind == MOTOR:
+                nodes.append(Node(ids[i], MOTOR))
+            elif kind == FIXED:
+                nodes.append(Node(ids[i], FIXED, position=(float(x[s]), float(x[s + 1]))))
+            else:
+                nodes.append(Node(ids[i], MOVABLE, parents=(ids[t.parents[i][0]], ids[t.parents[i][1]]),
+                                  lengths=(float(x[s]), float(x[s + 1])), orientation=sign[i]))
+        motor = Motor(center=(float(x[0]), float(x[1])), radius=float(x[2]), phase=float(x[3]), direction=direction)
+        return Linkage(motor, tuple(nodes), ids[t.end_effector])
+
+
+@dataclass(frozen=True)
+class Task:
+    """One subtree: a topology, crank direction, orientations and a box of its parameters,
+    with the class's box, ``min_sin`` and the search's settings. Picklable (runs on dask)."""
+
+    topology: Topology
+    direction: int
+    orientations: tuple[int, ...]
+    lo: np.ndarray
+    hi: np.ndarray
+    target: np.ndarray
+    box: float
+    min_sin: float
+    cutoff: float
+    rel_tol: float
+    abs_tol: float
+    max_boxes: int
+    deadline: float | None
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """``lower``: every linkage of the subtree has at least this error (normalized units);
+    ``upper``, ``best``: the best attained error and its parameters (None: none met);
+    ``complete``: every box was pruned."""
+
+    lower: float
+    upper: float
+    best: np.ndarray | None
+    boxes: int
+    complete: bool
+
+
+def box_bounds(task: Task, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``sum_d dist(q_d, S_d)^2`` for boxes ``lo``, ``hi`` ``(n, p)`` (inf: no linkage of the
+    class in the box)."""
+    layout, t = Layout(task.topology), task.topology
+    angles = task.direction * crank_angles(len(task.target))
+    sign = dict(zip(layout.movable, task.orientations))
+    disks: list[tuple[np.ndarray, np.ndarray]] = []
+    empty = np.zeros(len(lo), dtype=bool)
+    for i, kind in enumerate(t.kinds):
+        s = layout.start[i]
+        if kind == MOTOR:
+            centre, radius = motor_disk(lo[:, :4], hi[:, :4], angles)
+        elif kind == FIXED:
+            centre, radius = fixed_disk(lo[:, s:s + 2], hi[:, s:s + 2], len(angles))
+        else:
+            (c1, rho1), (c2, rho2) = disks[t.parents[i][0]], disks[t.parents[i][1]]
+            enclosure = dyad_set(c1, rho1, c2, rho2, (lo[:, s], hi[:, s]), (lo[:, s + 1], hi[:, s + 1]),
+                                 sign[i], task.min_sin)
+            if i == t.end_effector:
+                dist = nearest_distance(enclosure, task.target)
+                return np.where(empty, np.inf, (dist**2).sum(-1))
+            centre, radius = dyad_disk(enclosure)
+        bad = ~np.isfinite(radius)
+        empty |= bad.any(-1) | outside_box(np.where(bad[..., None], 0.0, centre), np.where(bad, np.inf, radius), task.box)
+        disks.append((np.where(bad[..., None], 0.0, centre), np.where(bad, 0.0, radius)))
+    raise AssertionError("the end effector is a movable node")  # validate_topology guarantees it
+
+
+def evaluate(task: Task, x: np.ndarray) -> np.ndarray:
+    """Exact ``sum_d |E(t_d) - q_d|^2`` of parameters ``x`` ``(n, p)``; inf where the linkage
+    leaves the class at a sample (fails to assemble, ``|sin| < min_sin``, a node outside the box)."""
+    positions, ok = _positions(task, x)
+    err = ((positions[:, :, task.topology.end_effector] - task.target) ** 2).sum((-1, -2))
+    return np.where(ok, err, np.inf)
+
+
+def _positions(task: Task, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Node positions ``(n, T, K, 2)`` of parameters ``x`` and whether each is in the class."""
+    layout, t = Layout(task.topology), task.topology
+    angles = task.direction * crank_angles(len(task.target))
+    sign = dict(zip(layout.movable, task.orientations))
+    out = np.empty((len(x), len(angles), t.size, 2))
+    ok = np.ones(len(x), dtype=bool)
+    for i, kind in enumerate(t.kinds):
+        s = layout.start[i]
+        if kind == MOTOR:
+            theta = x[:, 3, None] + angles
+            out[:, :, i] = x[:, None, :2] + x[:, 2, None, None] * np.stack([np.cos(theta), np.sin(theta)], -1)
+        elif kind == FIXED:
+            out[:, :, i] = x[:, None, s:s + 2]
+        else:
+            j, k = t.parents[i]
+            pos, h2, sin = dyad(out[:, :, j], out[:, :, k], x[:, s, None], x[:, s + 1, None], sign[i])
+            ok &= ((h2 >= 0) & (np.abs(sin) >= task.min_sin)).all(-1)
+            out[:, :, i] = pos
+    ok &= (np.abs(np.nan_to_num(out, nan=np.inf)) <= task.box).all((1, 2, 3))
+    return out, ok
+
+
+def _polish(task: Task, x0: np.ndarray) -> tuple[float, np.ndarray]:
+    """Local least-squares fit from ``x0`` within the task's box (the phase free); returns the
+    exact error of the result (inf if it left the class) and the parameters."""
+    lo, hi = task.lo.copy(), task.hi.copy()
+    lo[3], hi[3] = -np.inf, np.inf
+    end = task.topology.end_effector
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        positions, _ = _positions(task, x[None])
+        return np.nan_to_num((positions[0, :, end] - task.target).ravel(), nan=10.0)
+
+    fit = least_squares(residuals, np.clip(x0, lo, hi), bounds=(lo, hi), max_nfev=200)
+    return float(evaluate(task, fit.x[None])[0]), fit.x
+
+
+def _threshold(task: Task, upper: float) -> float:
+    """Prune a box whose bound reaches this."""
+    return min(task.cutoff, upper / (1 + task.rel_tol) - task.abs_tol)
+
+
+def _split(task: Task, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bisect every box across its widest weighted side."""
+    axis = np.argmax((hi - lo) * Layout(task.topology).split_weights(hi), axis=1)
+    rows = np.arange(len(lo))
+    cut = (lo[rows, axis] + hi[rows, axis]) / 2
+    upper_lo, lower_hi = lo.copy(), hi.copy()
+    upper_lo[rows, axis] = cut
+    lower_hi[rows, axis] = cut
+    return np.concatenate([lo, upper_lo]), np.concatenate([lower_hi, hi])
+
+
+def run_task(task: Task) -> TaskResult:
+    """Branch-and-bound of one subtree (module docstring)."""
+    stack = [(task.lo[None].copy(), task.hi[None].copy(), np.zeros(1))]
+    upper, best, boxes = math.inf, None, 0
+    while stack:
+        lo, hi, floor = _pop(stack)
+        boxes += len(lo)
+        bound = np.maximum(floor, box_bounds(task, lo, hi))
+        values = evaluate(task, (lo + hi) / 2)
+        k = int(np.argmin(values))
+        if values[k] < upper:
+            upper, best = float(values[k]), (lo[k] + hi[k]) / 2
+            polished, x = _polish(task, best)
+            if polished < upper:
+                upper, best = polished, x
+        keep = bound < _threshold(task, upper)
+        lo, hi, bound = lo[keep], hi[keep], bound[keep]
+        if not len(lo):
+            continue
+        if boxes >= task.max_boxes or (task.deadline is not None and time.time() > task.deadline):
+            stack.append((lo, hi, bound))
+            floor = min(float(part[2].min()) for part in stack if len(part[2]))
+            return TaskResult(max(0.0, min(_threshold(task, upper), floor)), upper, best, boxes, False)
+        lo, hi = _split(task, lo, hi)
+        stack.append((lo, hi, np.concatenate([bound, bound])))
+    return TaskResult(max(0.0, _threshold(task, upper)), upper, best, boxes, True)
+
+
+def _pop(stack: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The next batch, depth first: the top of the stack, topped up from below it to
+    :data:`BATCH` boxes, and split when larger."""
+    parts = [stack.pop()]
+    while stack and sum(len(p[0]) for p in parts) < BATCH:
+        parts.append(stack.pop())
+    lo, hi, floor = (np.concatenate([p[n] for p in parts]) for n in range(3))
+    if len(lo) > BATCH:
+        stack.append((lo[BATCH:], hi[BATCH:], floor[BATCH:]))
+        lo, hi, floor = lo[:BATCH], hi[:BATCH], floor[:BATCH]
+    return lo, hi, floor
