@@ -315,6 +315,57 @@ def _synth(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- bound -------------------------------------------------------------------------------------
+def _bound_arguments(parser: argparse.ArgumentParser) -> None:
+    """``bound TARGET.csv --max-nodes K [--time-limit S] [--workers N | --scheduler ADDRESS] --out DIR``."""
+    parser.add_argument("target", metavar="TARGET.csv", type=Path, help="target curve (x,y CSV)")
+    parser.add_argument("--max-nodes", type=_positive_int, required=True, metavar="K",
+                        help="the class: every linkage of 3 to K nodes")
+    parser.add_argument("--time-limit", type=float, metavar="SECONDS", help="stop the search (the bound stays valid)")
+    parser.add_argument("--max-boxes", type=_positive_int, metavar="N", help="budget of boxes (deterministic)")
+    parser.add_argument("--box", type=float, default=1.5, metavar="B", help="nodes in [-B, B]^2, normalized units")
+    parser.add_argument("--min-rod", type=float, default=0.1, metavar="L", help="shortest rod and crank, normalized units")
+    parser.add_argument("--min-angle", type=float, default=math.degrees(DEFAULT_MIN_TRANSMISSION_ANGLE), metavar="DEG",
+                        help="smallest transmission angle at the samples (default 5)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive_int, metavar="N", help="run on a local dask cluster of N workers")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="run on this dask scheduler")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="writes DIR/bound.json")
+
+
+@subcommand("bound", "a proven lower bound on the error of every linkage of at most K nodes", _bound_arguments)
+def _bound(args: argparse.Namespace) -> int:
+    """Write :meth:`linkage_micp.bounds.ClassBound.save`'s ``bound.json`` and print its summary."""
+    from .bounds import class_bound
+    from .errors import OptionsError
+
+    target = load_target(args.target)
+    if not 0 <= args.min_angle < 90:
+        raise OptionsError(f"--min-angle must be in [0, 90) degrees, got {args.min_angle!r}")
+    options = dict(box=args.box, min_length=args.min_rod, min_sin=math.sin(math.radians(args.min_angle)),
+                   time_limit=args.time_limit, max_boxes=args.max_boxes)
+    if args.workers is None and args.scheduler is None:
+        result = class_bound(target, args.max_nodes, **options)
+    else:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise OptionsError("--workers and --scheduler need dask.distributed: pip install 'linkage_micp[dask]'") from None
+        if args.scheduler is not None:
+            with Client(args.scheduler) as client:
+                result = class_bound(target, args.max_nodes, client=client, **options)
+        else:
+            with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True) as cluster, \
+                    Client(cluster) as client:
+                result = class_bound(target, args.max_nodes, client=client, **options)
+    path = result.save(args.out)
+    print(f"class of <= {args.max_nodes} nodes: lower bound rms_rel {result.lower_bound_rms_rel:.4g}, best met "
+          f"{result.best_rms_rel:.4g}, {'complete' if result.complete else 'stopped early'}, {result.boxes} boxes, "
+          f"{result.seconds:.1f} s")
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every registered subcommand."""
     parser = argparse.ArgumentParser(prog=PROG, description="Synthesize, simulate, check and draw planar linkages.")

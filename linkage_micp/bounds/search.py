@@ -30,6 +30,10 @@ __all__ = ["Layout", "Task", "TaskResult", "box_bounds", "evaluate", "run_task"]
 
 BATCH = 2048
 """Boxes bounded at once."""
+MAX_OPEN = 400_000
+"""Open boxes beyond which the search goes depth first (bounds the memory)."""
+POLISH_RATIO = 2.0
+"""Polish a batch's best centre when its error is below this multiple of the best met."""
 
 
 @dataclass(frozen=True)
@@ -214,41 +218,50 @@ def _split(task: Task, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.n
 
 
 def run_task(task: Task) -> TaskResult:
-    """Branch-and-bound of one subtree (module docstring)."""
-    stack = [(task.lo[None].copy(), task.hi[None].copy(), np.zeros(1))]
+    """Branch-and-bound of one subtree (module docstring): best first (the :data:`BATCH` open
+    boxes of smallest bound), depth first (the newest) while more than :data:`MAX_OPEN` are open."""
+    lo, hi, floor = task.lo[None].copy(), task.hi[None].copy(), np.zeros(1)
     upper, best, boxes = math.inf, None, 0
-    while stack:
-        lo, hi, floor = _pop(stack)
+    while len(lo):
+        pick = _next_batch(floor)
+        rest = np.ones(len(lo), dtype=bool)
+        rest[pick] = False
+        open_lo, open_hi, open_floor = lo[rest], hi[rest], floor[rest]
+        lo, hi = lo[pick], hi[pick]
         boxes += len(lo)
-        bound = np.maximum(floor, box_bounds(task, lo, hi))
-        values = evaluate(task, (lo + hi) / 2)
-        k = int(np.argmin(values))
-        if values[k] < upper:
-            upper, best = float(values[k]), (lo[k] + hi[k]) / 2
-            polished, x = _polish(task, best)
-            if polished < upper:
-                upper, best = polished, x
+        bound = np.maximum(floor[pick], box_bounds(task, lo, hi))
+        upper, best = _attained(task, (lo + hi) / 2, upper, best)
         keep = bound < _threshold(task, upper)
         lo, hi, bound = lo[keep], hi[keep], bound[keep]
-        if not len(lo):
-            continue
-        if boxes >= task.max_boxes or (task.deadline is not None and time.time() > task.deadline):
-            stack.append((lo, hi, bound))
-            floor = min(float(part[2].min()) for part in stack if len(part[2]))
+        live = open_floor < _threshold(task, upper)
+        open_lo, open_hi, open_floor = open_lo[live], open_hi[live], open_floor[live]
+        if len(lo) and (boxes >= task.max_boxes or (task.deadline is not None and time.time() > task.deadline)):
+            floor = min(float(bound.min()), float(open_floor.min(initial=math.inf)))
             return TaskResult(max(0.0, min(_threshold(task, upper), floor)), upper, best, boxes, False)
         lo, hi = _split(task, lo, hi)
-        stack.append((lo, hi, np.concatenate([bound, bound])))
+        lo, hi = np.concatenate([open_lo, lo]), np.concatenate([open_hi, hi])
+        floor = np.concatenate([open_floor, bound, bound])
     return TaskResult(max(0.0, _threshold(task, upper)), upper, best, boxes, True)
 
 
-def _pop(stack: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The next batch, depth first: the top of the stack, topped up from below it to
-    :data:`BATCH` boxes, and split when larger."""
-    parts = [stack.pop()]
-    while stack and sum(len(p[0]) for p in parts) < BATCH:
-        parts.append(stack.pop())
-    lo, hi, floor = (np.concatenate([p[n] for p in parts]) for n in range(3))
-    if len(lo) > BATCH:
-        stack.append((lo[BATCH:], hi[BATCH:], floor[BATCH:]))
-        lo, hi, floor = lo[:BATCH], hi[:BATCH], floor[:BATCH]
-    return lo, hi, floor
+def _next_batch(floor: np.ndarray) -> np.ndarray:
+    """Indices of the next boxes to bound (module docstring of :func:`run_task`)."""
+    if len(floor) <= BATCH:
+        return np.arange(len(floor))
+    if len(floor) > MAX_OPEN:
+        return np.arange(len(floor) - BATCH, len(floor))
+    return np.sort(np.argpartition(floor, BATCH)[:BATCH])
+
+
+def _attained(task: Task, centres: np.ndarray, upper: float, best: np.ndarray | None) -> tuple[float, np.ndarray | None]:
+    """The best error met so far, after the exact errors of ``centres`` and a polish of the
+    best of them when it is within :data:`POLISH_RATIO` of the best."""
+    values = evaluate(task, centres)
+    k = int(np.argmin(values))
+    if values[k] < POLISH_RATIO * upper:
+        if values[k] < upper:
+            upper, best = float(values[k]), centres[k]
+        polished, x = _polish(task, centres[k])
+        if polished < upper:
+            upper, best = polished, x
+    return upper, best
