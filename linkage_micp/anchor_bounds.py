@@ -99,9 +99,9 @@ class AnchorBounds:
                 "crank_pin": None if self.crank_pin is None else self.crank_pin.to_dict()}
 
 
-def interval_fit(lo: ArrayLike, hi: ArrayLike, l_min: float, l_max: float) -> np.ndarray:
+def interval_fit(lo: ArrayLike, hi: ArrayLike, l_min: ArrayLike, l_max: ArrayLike) -> np.ndarray:
     """``min_{l in [l_min, l_max]} sum_d dist(l, [lo_d, hi_d])^2`` for each row of ``(n, T)``
-    arrays, exactly.
+    arrays, exactly; ``l_min``, ``l_max`` are numbers or one per row.
 
     The sum is convex and quadratic between consecutive interval ends; on each such piece its
     stationary point (the mean of the ends that bind there) is clipped into the piece and into
@@ -109,12 +109,13 @@ def interval_fit(lo: ArrayLike, hi: ArrayLike, l_min: float, l_max: float) -> np
     the intervals share a point of ``[l_min, l_max]``).
     """
     lo, hi = np.atleast_2d(np.asarray(lo, float)), np.atleast_2d(np.asarray(hi, float))
+    l_min, l_max = (np.broadcast_to(np.asarray(v, float), (len(lo),)) for v in (l_min, l_max))
     common = np.maximum(lo.max(axis=1), l_min) <= np.minimum(hi.min(axis=1), l_max)
     finite = np.isfinite(lo).all(axis=1) & np.isfinite(hi).all(axis=1)
     result = np.where(finite, 0.0, np.inf)
     rest = finite & ~common
     if rest.any():
-        result[rest] = _piecewise_minimum(lo[rest], hi[rest], l_min, l_max)
+        result[rest] = _piecewise_minimum(lo[rest], hi[rest], l_min[rest, None], l_max[rest, None])
     return result
 
 
@@ -125,7 +126,7 @@ def _fit_at(lo: np.ndarray, hi: np.ndarray, length: np.ndarray) -> np.ndarray:
     return (gap**2).sum(axis=1)
 
 
-def _piecewise_minimum(lo: np.ndarray, hi: np.ndarray, l_min: float, l_max: float) -> np.ndarray:
+def _piecewise_minimum(lo: np.ndarray, hi: np.ndarray, l_min: np.ndarray, l_max: np.ndarray) -> np.ndarray:
     """:func:`interval_fit` for rows whose intervals share no point of ``[l_min, l_max]``."""
     ends = np.sort(np.concatenate([lo, hi], axis=1), axis=1)
     left = np.concatenate([np.full((len(ends), 1), -np.inf), ends], axis=1)

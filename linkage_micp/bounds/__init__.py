@@ -89,12 +89,13 @@ def class_tasks(target_unit: np.ndarray, topology: Topology, *, box: float, min_
     layout = Layout(topology)
     lo, hi = layout.initial_box(box, min_length)
     tasks = []
-    for direction, orientations, cell in itertools.product((1, -1), itertools.product((1, -1), repeat=len(layout.movable)),
-                                                          range(cells)):
+    orientations_all = itertools.product((1, -1), repeat=len(layout.movable))
+    for seed, (direction, orientations, cell) in enumerate(itertools.product((1, -1), list(orientations_all),
+                                                                             range(cells))):
         cell_lo, cell_hi = lo.copy(), hi.copy()
         cell_lo[3], cell_hi[3] = 2 * math.pi * cell / cells, 2 * math.pi * (cell + 1) / cells
         tasks.append(Task(topology, direction, orientations, cell_lo, cell_hi, target_unit, box, min_sin, math.inf,
-                          rel_tol, abs_tol, max_boxes, deadline))
+                          rel_tol, abs_tol, max_boxes, deadline, seed))
     return tasks
 
 

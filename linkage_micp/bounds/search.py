@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..anchor_bounds import interval_fit
 from ..kinematics import crank_angles, dyad
 from ..linkage import FIXED, MOTOR, MOVABLE, Linkage, Motor, Node
 from ..topology import Topology
@@ -30,10 +31,10 @@ __all__ = ["Layout", "Task", "TaskResult", "box_bounds", "evaluate", "run_task"]
 
 BATCH = 2048
 """Boxes bounded at once."""
+STARTS = 2
+"""Random linkages polished at the start of a task (:func:`_seeded`)."""
 MAX_OPEN = 400_000
 """Open boxes beyond which the search goes depth first (bounds the memory)."""
-POLISH_RATIO = 2.0
-"""Polish a batch's best centre when its error is below this multiple of the best met."""
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,7 @@ class Task:
     abs_tol: float
     max_boxes: int
     deadline: float | None
+    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -130,6 +132,12 @@ class TaskResult:
 def box_bounds(task: Task, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """``sum_d dist(q_d, S_d)^2`` for boxes ``lo``, ``hi`` ``(n, p)`` (inf: no linkage of the
     class in the box)."""
+    with np.errstate(invalid="ignore"):     # NaN marks circles that do not meet
+        return _propagate(task, lo, hi)
+
+
+def _propagate(task: Task, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """:func:`box_bounds`: every node's disks in the topology's order, then the end effector's bound."""
     layout, t = Layout(task.topology), task.topology
     angles = task.direction * crank_angles(len(task.target))
     sign = dict(zip(layout.movable, task.orientations))
@@ -147,12 +155,23 @@ def box_bounds(task: Task, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
                                  sign[i], task.min_sin)
             if i == t.end_effector:
                 dist = nearest_distance(enclosure, task.target)
-                return np.where(empty, np.inf, (dist**2).sum(-1))
+                bound = np.maximum.reduce([(dist**2).sum(-1), _length_fit(task.target, c1, rho1, lo[:, s], hi[:, s]),
+                                           _length_fit(task.target, c2, rho2, lo[:, s + 1], hi[:, s + 1])])
+                return np.where(empty, np.inf, bound)
             centre, radius = dyad_disk(enclosure)
         bad = ~np.isfinite(radius)
         empty |= bad.any(-1) | outside_box(np.where(bad[..., None], 0.0, centre), np.where(bad, np.inf, radius), task.box)
         disks.append((np.where(bad[..., None], 0.0, centre), np.where(bad, 0.0, radius)))
     raise AssertionError("the end effector is a movable node")  # validate_topology guarantees it
+
+
+def _length_fit(q: np.ndarray, centre: np.ndarray, rho: np.ndarray, l_lo: np.ndarray, l_hi: np.ndarray) -> np.ndarray:
+    """``min_l sum_d dist(l, [|q_d - c_d| - rho_d, |q_d - c_d| + rho_d])^2`` over the rod's
+    length range: the end effector stays ``l`` from a parent in the disk ``(c_d, rho_d)``, so
+    it is at least that far from ``q_d`` (:func:`~linkage_micp.anchor_bounds.interval_fit`; the
+    length need not be split to be bounded)."""
+    d = np.hypot(*(q[None] - centre).transpose(2, 0, 1))
+    return interval_fit(np.maximum(d - rho, 0.0), d + rho, l_lo, l_hi)
 
 
 def evaluate(task: Task, x: np.ndarray) -> np.ndarray:
@@ -194,10 +213,16 @@ def _polish(task: Task, x0: np.ndarray) -> tuple[float, np.ndarray]:
     end = task.topology.end_effector
 
     def residuals(x: np.ndarray) -> np.ndarray:
-        positions, _ = _positions(task, x[None])
-        return np.nan_to_num((positions[0, :, end] - task.target).ravel(), nan=10.0)
+        positions, _ = _positions(task, np.atleast_2d(x))
+        return np.nan_to_num((positions[:, :, end] - task.target).reshape(len(positions), -1), nan=10.0)
 
-    fit = least_squares(residuals, np.clip(x0, lo, hi), bounds=(lo, hi), max_nfev=200)
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        """Forward differences, all columns in one vectorized evaluation."""
+        step = 1e-7 * np.maximum(1.0, np.abs(x))
+        values = residuals(np.vstack([x, x + np.diag(step)]))
+        return ((values[1:] - values[0]) / step[:, None]).T
+
+    fit = least_squares(lambda x: residuals(x)[0], np.clip(x0, lo, hi), jac=jacobian, bounds=(lo, hi), max_nfev=100)
     return float(evaluate(task, fit.x[None])[0]), fit.x
 
 
@@ -221,7 +246,8 @@ def run_task(task: Task) -> TaskResult:
     """Branch-and-bound of one subtree (module docstring): best first (the :data:`BATCH` open
     boxes of smallest bound), depth first (the newest) while more than :data:`MAX_OPEN` are open."""
     lo, hi, floor = task.lo[None].copy(), task.hi[None].copy(), np.zeros(1)
-    upper, best, boxes = math.inf, None, 0
+    upper, best = _seeded(task)
+    boxes = 0
     while len(lo):
         pick = _next_batch(floor)
         rest = np.ones(len(lo), dtype=bool)
@@ -244,6 +270,20 @@ def run_task(task: Task) -> TaskResult:
     return TaskResult(max(0.0, _threshold(task, upper)), upper, best, boxes, True)
 
 
+def _seeded(task: Task) -> tuple[float, np.ndarray | None]:
+    """The best of :data:`STARTS` polished random linkages of the class in the task's box
+    (drawn with the task's ``seed``): an early cutoff."""
+    rng = np.random.default_rng(task.seed)
+    x = task.lo + rng.random((STARTS * 1000, len(task.lo))) * (task.hi - task.lo)
+    values = evaluate(task, x)
+    upper, best = math.inf, None
+    for k in np.argsort(values)[:STARTS]:
+        if np.isfinite(values[k]):
+            polished, point = _polish(task, x[k])
+            upper, best = min((upper, best), (polished, point), key=lambda pair: pair[0])
+    return upper, best
+
+
 def _next_batch(floor: np.ndarray) -> np.ndarray:
     """Indices of the next boxes to bound (module docstring of :func:`run_task`)."""
     if len(floor) <= BATCH:
@@ -255,12 +295,11 @@ def _next_batch(floor: np.ndarray) -> np.ndarray:
 
 def _attained(task: Task, centres: np.ndarray, upper: float, best: np.ndarray | None) -> tuple[float, np.ndarray | None]:
     """The best error met so far, after the exact errors of ``centres`` and a polish of the
-    best of them when it is within :data:`POLISH_RATIO` of the best."""
+    best of them when it beats the best (a polish costs tens of milliseconds)."""
     values = evaluate(task, centres)
     k = int(np.argmin(values))
-    if values[k] < POLISH_RATIO * upper:
-        if values[k] < upper:
-            upper, best = float(values[k]), centres[k]
+    if values[k] < upper:
+        upper, best = float(values[k]), centres[k]
         polished, x = _polish(task, centres[k])
         if polished < upper:
             upper, best = polished, x
