@@ -128,6 +128,7 @@ def test_class_bound_states_its_class_and_holds_for_random_linkages():
     record = result.to_dict()
     assert record["class"]["max_nodes"] == 4 and record["class"]["min_sin"] == MIN_SIN
     assert record["complete"] is False and len(record["topologies"]) == 3
+    assert result.boxes == result.rows[0].boxes + result.rows[1].boxes     # the circle fit is shared, counted once
 
 
 def test_bad_options_say_what_to_change():

@@ -135,11 +135,13 @@ def class_bound(target: ArrayLike, topology_or_max_nodes: Topology | Sequence[To
     searched = [t for t in topologies if not _hangs_from_fixed(t)]
     rows: dict[Topology, TopologyBound] = {}
     limit = math.inf if cutoff is None else float(cutoff)
+    circle_boxes = 0
     if circle:
         fit = fixed_anchor_bound(q, box=box, min_length=min_length, abs_tol=abs_tol)
         for t in circle:
             rows[t] = TopologyBound(t, "circle", fit.lower, math.inf, fit.boxes, fit.converged)
-        limit = min(limit, fit.lower)   # the class's bound is at most this: no subtree needs to prove more
+        # the class's bound is at most the circle's: no subtree needs to prove more
+        limit, circle_boxes = min(limit, fit.lower), fit.boxes
     per_topology = [class_tasks(q, t, box=box, min_length=min_length, min_sin=min_sin, rel_tol=rel_tol,
                                 abs_tol=abs_tol, max_boxes=sys.maxsize, deadline=deadline) for t in searched]
     tasks = [task for group in per_topology for task in group]
@@ -159,5 +161,5 @@ def class_bound(target: ArrayLike, topology_or_max_nodes: Topology | Sequence[To
     ordered = tuple(rows[t] for t in topologies)
     statement = ClassStatement(max_nodes, len(topologies), len(q), float(box), float(min_length), float(min_sin))
     return ClassBound(statement, min(row.lower for row in ordered), best_upper, best,
-                      sum(row.boxes for row in ordered), time.time() - started,
+                      circle_boxes + sum(row.boxes for row in ordered if row.method != "circle"), time.time() - started,
                       all(row.complete for row in ordered), ordered)
