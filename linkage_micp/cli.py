@@ -491,8 +491,8 @@ def _export_arguments(parser: argparse.ArgumentParser) -> None:
     """``export LINKAGE.json [--format dxf|svg] [--angle DEG] [--rod-width W] --out FILE``."""
     _add_linkage(parser)
     parser.add_argument("--format", choices=("dxf", "svg"), help="drawing format (default: from the --out suffix)")
-    parser.add_argument("--angle", type=float, default=0.0, metavar="DEG", help="crank angle of the pose, degrees (default 0)")
-    parser.add_argument("--rod-width", type=float, metavar="W",
+    parser.add_argument("--angle", type=_number(), default=0.0, metavar="DEG", help="crank angle of the pose, degrees (default 0)")
+    parser.add_argument("--rod-width", type=_number(positive=True), metavar="W",
                         help="width of the slotted links, in the linkage's units (default a quarter of the shortest link)")
     parser.add_argument("--out", type=Path, required=True, metavar="FILE", help="drawing to write (.dxf or .svg)")
 
@@ -578,6 +578,44 @@ def _sweep(args: argparse.Namespace) -> int:
     for row in result.failed:
         print(f"{PROG}: error: {row['target']}/{row['settings']} failed: {row['message']}", file=sys.stderr)
     return 3 if result.failed else 0
+
+
+# -- bound -------------------------------------------------------------------------------------
+def _bound_arguments(parser: argparse.ArgumentParser) -> None:
+    """``bound TARGET.csv --max-nodes K [--time-limit S] [--workers N | --scheduler ADDRESS] --out DIR``."""
+    parser.add_argument("target", metavar="TARGET.csv", type=Path, help="target curve (x,y CSV)")
+    parser.add_argument("--max-nodes", type=_integer(3, MAX_ENUMERATED_NODES), required=True, metavar="K",
+                        help="the class: every linkage of 3 to K nodes")
+    parser.add_argument("--time-limit", type=_number(positive=True), metavar="SECONDS",
+                        help="stop the search (the bound stays valid)")
+    parser.add_argument("--max-boxes", type=_integer(1), metavar="N", help="budget of boxes (deterministic)")
+    parser.add_argument("--box", type=_number(0.5), default=1.5, metavar="B", help="nodes in [-B, B]^2, normalized units")
+    parser.add_argument("--min-rod", type=_number(positive=True), default=0.1, metavar="L", help="shortest rod and crank, normalized units")
+    parser.add_argument("--min-angle", type=_number(0.0, 90.0), default=math.degrees(DEFAULT_MIN_TRANSMISSION_ANGLE), metavar="DEG",
+                        help="smallest transmission angle at the samples (default 5)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_integer(1), metavar="N", help="run on a local dask cluster of N workers")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="run on this dask scheduler")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="writes DIR/bound.json")
+
+
+@subcommand("bound", "a proven lower bound on the error of every linkage of at most K nodes", _bound_arguments)
+def _bound(args: argparse.Namespace) -> int:
+    """Write :meth:`linkage_micp.bounds.ClassBound.save`'s ``bound.json`` and print its summary."""
+    from .bounds import class_bound
+    from .runner import Runner
+
+    target = load_target(args.target)
+    options = dict(box=args.box, min_length=args.min_rod, min_sin=math.sin(math.radians(args.min_angle)),
+                   time_limit=args.time_limit, max_boxes=args.max_boxes)
+    with Runner(workers=args.workers or (None if args.scheduler else 1), scheduler=args.scheduler) as runner:
+        result = class_bound(target, args.max_nodes, runner=runner if runner.parallel else None, **options)
+    path = result.save(args.out)
+    print(f"class of <= {args.max_nodes} nodes: lower bound rms_rel {result.lower_bound_rms_rel:.4g}, best met "
+          f"{result.best_rms_rel:.4g}, {'complete' if result.complete else 'stopped early'}, {result.boxes} boxes, "
+          f"{result.seconds:.1f} s")
+    print(f"wrote {path}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
