@@ -157,5 +157,7 @@ def test_cli_bound_writes_bound_json(tmp_path, capsys):
     for key in ("lower_bound_rms_rel", "best_rms_rel", "complete", "class", "topologies"):
         assert key in record
     assert record["class"]["min_angle_degrees"] == pytest.approx(5.0)
-    assert main(["bound", str(target), "--max-nodes", "4", "--min-angle", "95", "--out", str(tmp_path)]) == 1
-    assert capsys.readouterr().err.strip().count("\n") == 0
+    # a value out of its range is a bad command line: argparse's usage, then one error line
+    assert main(["bound", str(target), "--max-nodes", "4", "--min-angle", "95", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "--min-angle" in err[-1] and "error:" in err[-1] and "Traceback" not in "".join(err)
