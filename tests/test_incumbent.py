@@ -74,7 +74,7 @@ def test_aligned_starts_trace_the_target_shape(directions):
     to the target than the target's centroid (the best a degenerate alignment can do)."""
     target, _ = unit_target(five_node())
     topology = canonical_form(Topology.of(five_node()))
-    x, direction = _aligned_starts(topology, target, 64, directions, np.random.default_rng(4))
+    x, direction, _ = _aligned_starts(topology, target, 64, directions, np.random.default_rng(4))
     assert x.shape == (64, 2 + 2 * topology.size) and set(direction) <= set(directions)
     centroid = np.sum((target - target.mean(axis=0)) ** 2)
     checked = 0
