@@ -8,6 +8,10 @@ Each constraint is one object, in user units, that knows how to
   ``model.design_constraints``);
 * add itself to the exact refinement of :func:`linkage_micp.refine.refine` as linear constraints
   (``build_refine(block)``; :func:`refine_extra` gives the ``extra`` callable);
+* state itself on the incumbent engine's least-squares fits (``build_fit(fit)``, a
+  :class:`linkage_micp.incumbent.FitSetup`): pinned points become fixed parameters of every
+  start and fit, the others hinge penalties on the fitting grid (between the samples too), so
+  that the fits already meet what refinement then imposes exactly;
 * check a returned linkage over the dense cycle (``violations(simulation)``; :func:`check`).
 
 Polygons are convex, counter-clockwise vertex lists ``[(x, y), ...]``; a polygon's inside is the
@@ -25,19 +29,24 @@ samples in the solvers (a node may cut a corner of a forbidden polygon between t
 
 from __future__ import annotations
 
+import functools
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 import pyomo.environ as pyo
 from numpy.typing import ArrayLike
 
 from .errors import OptionsError
+from .incumbent import hinge
 from .kinematics import Simulation, simulate
 from .linkage import FIXED, MOVABLE, Linkage
 from .topology import Topology
+
+if TYPE_CHECKING:
+    from .incumbent import FitSetup, FitView
 
 __all__ = ["DesignConstraint", "FixedCentre", "FixedPivot", "BoundedRegion", "ForbiddenRegion", "RodLengthLimits",
            "SizeLimits", "apply_to_micp", "refine_extra", "check", "simulation_violations", "admits", "CHECK_TOLERANCE"]
@@ -77,6 +86,12 @@ class DesignConstraint(ABC):
         """False when no linkage of ``topology`` can satisfy the constraint (the incumbent
         engine then skips the topology); geometric constraints admit every topology."""
         return True
+
+    def build_fit(self, fit: FitSetup) -> None:
+        """State the constraint on the incumbent engine's fits of one topology: pin points
+        (``fit.pin_centre``, ``fit.pin_pivot``) or add a penalty (``fit.add_penalty``; see
+        :class:`linkage_micp.incumbent.FitSetup`). This default states nothing, so a user's
+        constraint without it is imposed by refinement and checked by verification only."""
 
 
 def _halfplanes(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -135,6 +150,26 @@ def _finite_points(simulation: Simulation, include_end_effector: bool) -> list[t
         path = simulation.positions[:, i]
         out.append((node.id, path[np.isfinite(path[:, 0])]))
     return out
+
+
+def _separations(normals: np.ndarray, offsets: np.ndarray, points: np.ndarray, d_points: np.ndarray | None
+                 ) -> tuple[np.ndarray, np.ndarray | None]:
+    """``n_e . p - b_e`` ``(B, G, E)`` of fit points ``(B, G, 2)`` and its derivative
+    ``(B, G, E, P)`` from theirs ``(B, G, 2, P)`` (None without)."""
+    value = points @ normals.T - offsets
+    return value, None if d_points is None else np.einsum("bgkp,ek->bgep", d_points, normals)
+
+
+def _fit_points(view: FitView, end_effector: bool) -> list[tuple[np.ndarray, np.ndarray | None]]:
+    """The nodes' grid positions and the crank centre ``(B, G, 2)`` of a fit, with derivatives."""
+    out = [(view.paths[i], None if view.d_paths is None else view.d_paths[i]) for i in view.nodes(end_effector)]
+    return out + [(view.centre[:, None], None if view.d_centre is None else view.d_centre[:, None])]
+
+
+def _joined(parts: list[tuple[np.ndarray, np.ndarray | None]]) -> tuple[np.ndarray, np.ndarray | None]:
+    """Penalty residuals ``(B, m_j)`` (and derivatives) concatenated."""
+    value = np.concatenate([v for v, _ in parts], axis=1)
+    return value, None if parts[0][1] is None else np.concatenate([d for _, d in parts], axis=1)
 
 
 # ---------------------------------------------------------------------------------- FixedCentre
@@ -200,6 +235,11 @@ class FixedCentre(_PinnedPoint):
         m = block.model()
         self._unit_in_box(block)
         self._pin(block, m.crank.c, *_micp_frame(block))
+
+    def build_fit(self, fit: FitSetup) -> None:
+        """The crank centre a fixed parameter at the point (also with ``tol > 0``: the point is
+        inside its box); each start turns and scales about it."""
+        fit.pin_centre(self.point)
 
     def build_refine(self, block: pyo.Block) -> None:
         """With ``tol = 0`` the centre ``m.c`` is fixed there (exactly); else box constraints."""
@@ -279,6 +319,10 @@ class FixedPivot(_PinnedPoint):
                 gap = float(np.max(np.abs(np.asarray(xy, dtype=float) - unit)))
                 best, best_gap = (i, gap) if gap < best_gap else (best, best_gap)
         return best
+
+    def build_fit(self, fit: FitSetup) -> None:
+        """A fixed node (each start draws which) a fixed parameter at the point."""
+        fit.pin_pivot(self.point)
 
     def build_refine(self, block: pyo.Block) -> None:
         """The fixed node nearest the point at the start values pinned there (exactly with
@@ -360,6 +404,16 @@ def _crank_inside_refine_rule(b, e):
     return sum(float(b.normals[e][k]) * m.c[k] for k in AXES) + m.r <= float(b.offsets[e])
 
 
+def _inside_penalty(normals: np.ndarray, offsets: np.ndarray, view: FitView) -> tuple[np.ndarray, np.ndarray | None]:
+    """:meth:`BoundedRegion.build_fit`'s penalty."""
+    parts = [hinge(*_separations(normals, offsets, p, d)) for p, d in _fit_points(view, end_effector=False)[:-1]]
+    sep, d_sep = _separations(normals, offsets, view.centre[:, None], None if view.d_centre is None
+                              else view.d_centre[:, None])
+    radius = view.lengths[:, :1, None]
+    parts.append(hinge(sep + radius, None if d_sep is None else d_sep + view.d_lengths[:, None, :1]))
+    return _joined(parts)
+
+
 class BoundedRegion(_Region):
     """Every node but the end effector, and the crank centre, inside a convex polygon at every
     sample (user units, counter-clockwise vertices); the motor node's whole circle too (in the
@@ -379,6 +433,13 @@ class BoundedRegion(_Region):
         block.centre = pyo.Reference(m.crank.c)
         block.centre_inside = pyo.Constraint(range(len(offsets)), rule=_centre_inside_rule)
         block.crank_inside = pyo.Constraint(range(CIRCLE_POINTS), range(len(offsets)), rule=_crank_inside_micp_rule)
+
+    def build_fit(self, fit: FitSetup) -> None:
+        """Hinge penalties ``max(0, n_e . p - b_e)`` at every grid angle for every node but the
+        end effector (normalized units), and ``max(0, n_e . c + r - b_e)`` for the crank circle
+        (which holds the centre)."""
+        fit.add_penalty(functools.partial(_inside_penalty, *_unit_halfplanes(self.polygon, fit.scale,
+                                                                              fit.normalization.offset)))
 
     def build_refine(self, block: pyo.Block) -> None:
         """Exact half-planes, moved in by ``block.margin``, for every node but the end effector at
@@ -476,6 +537,26 @@ def _best_edge(normals: np.ndarray, offsets: np.ndarray, point: Sequence[float |
     return int(np.argmax(normals @ np.asarray(point, dtype=float) - offsets))
 
 
+def _depth(normals: np.ndarray, offsets: np.ndarray, points: np.ndarray, d_points: np.ndarray | None
+           ) -> tuple[np.ndarray, np.ndarray | None]:
+    """How far fit points ``(B, G, 2)`` are inside the polygon, ``-max_e (n_e . p - b_e)``
+    ``(B, G)`` (negative outside), and its derivative ``(B, G, P)``."""
+    sep, d_sep = _separations(normals, offsets, points, d_points)
+    edge = np.argmax(sep, axis=2)[..., None]
+    depth = -np.take_along_axis(sep, edge, axis=2)[..., 0]
+    return depth, None if d_sep is None else -np.take_along_axis(d_sep, edge[..., None], axis=2)[:, :, 0]
+
+
+def _outside_penalty(normals: np.ndarray, offsets: np.ndarray, view: FitView) -> tuple[np.ndarray, np.ndarray | None]:
+    """:meth:`ForbiddenRegion.build_fit`'s penalty."""
+    points = _fit_points(view, end_effector=True)
+    parts = [hinge(*_depth(normals, offsets, p, d)) for p, d in points]
+    centre, d_centre = points[-1]
+    depth, d_depth = _depth(normals, offsets, centre, d_centre)
+    parts.append(hinge(depth + view.lengths[:, :1], None if d_depth is None else d_depth + view.d_lengths[:, None, 0]))
+    return _joined(parts)
+
+
 class ForbiddenRegion(_Region):
     """No node (end effector included) and not the crank centre inside a convex polygon at any
     sample (user units, counter-clockwise vertices); touching the boundary is allowed. The crank
@@ -510,6 +591,13 @@ class ForbiddenRegion(_Region):
         block.zr[_crank_edge(block)].set_value(1)
         block.crank_choose = pyo.Constraint(rule=_crank_choose_rule)
         block.crank_outside = pyo.Constraint(range(CIRCLE_POINTS), block.edges, rule=_crank_outside_micp_rule)
+
+    def build_fit(self, fit: FitSetup) -> None:
+        """Hinge penalties on the depth ``-max_e (n_e . p - b_e)`` of every node (end effector
+        included) and the crank centre at every grid angle, and on ``r`` plus the centre's depth
+        (the crank's disk beyond an edge)."""
+        fit.add_penalty(functools.partial(_outside_penalty, *_unit_halfplanes(self.polygon, fit.scale,
+                                                                               fit.normalization.offset)))
 
     def build_refine(self, block: pyo.Block) -> None:
         """At every node and sample, the edge of largest separation at the start values becomes
@@ -558,6 +646,13 @@ def _length_high_rule(b, r):
     return b.length[r] <= b.high
 
 
+def _length_penalty(low: float | None, high: float | None, view: FitView) -> tuple[np.ndarray, np.ndarray | None]:
+    """:meth:`RodLengthLimits.build_fit`'s penalty."""
+    d = view.d_lengths
+    parts = [] if low is None else [hinge(low - view.lengths, None if d is None else -d)]
+    return _joined(parts + ([] if high is None else [hinge(view.lengths - high, d)]))
+
+
 class RodLengthLimits(DesignConstraint):
     """Every rod and the crank radius between ``min_length`` and ``max_length`` (user units;
     None: no limit that way)."""
@@ -595,6 +690,13 @@ class RodLengthLimits(DesignConstraint):
         block.length = [m.crank_length.L] + [m.lengths[i, s].rod.L for i, s in rods]
         block.switches = [1] + [m.state.movable[i] for i, _ in rods]
         self._limits(block, _micp_frame(block)[0])
+
+    def build_fit(self, fit: FitSetup) -> None:
+        """Hinge penalties ``max(0, min - L)`` and ``max(0, L - max)`` on the crank radius and every
+        rod length of the fit (normalized units)."""
+        low = None if self.min_length is None else self.min_length / fit.scale
+        high = None if self.max_length is None else self.max_length / fit.scale
+        fit.add_penalty(functools.partial(_length_penalty, low, high))
 
     def build_refine(self, block: pyo.Block) -> None:
         """The same bounds, exact, on the rod lengths ``m.L`` and the crank radius ``m.r``."""
@@ -687,6 +789,9 @@ class SizeLimits(DesignConstraint):
     def build_refine(self, block: pyo.Block) -> None:
         """Nothing: the refinement's topology is fixed (a linkage outside the limits is rejected
         by :meth:`violations`)."""
+
+    def build_fit(self, fit: FitSetup) -> None:
+        """Nothing: a fit's topology is fixed, and :meth:`admits` selects the topologies."""
 
     def violations(self, simulation: Simulation) -> list[str]:
         linkage = simulation.linkage

@@ -73,6 +73,10 @@ constraints, tried in turn until no node breaks a region between samples."""
 INFEASIBILITY_TEST = 20.0
 """Seconds at most for each feasibility solve of the deletion filter over design constraints."""
 
+FIT_GRID = 36
+"""Fewest crank angles (10 degrees apart) on which the incumbent engine's fits hold a minimum
+transmission angle above the default, and regions, when the target has fewer samples."""
+
 
 @dataclass(frozen=True)
 class CandidateReport:
@@ -369,23 +373,37 @@ def _refiner(run: _Run, constraints: Sequence[DesignConstraint], margin: float =
                              extra=refine_extra(constraints, margin) if constraints else None)
 
 
+def _fit_options(run: _Run) -> dict[str, Any]:
+    """The incumbent engine's fit options of a run: its design constraints (stated on the fits),
+    the minimum transmission angle plus :data:`REFINE_MARGIN` as the fits' ``min_sin``, and, when
+    the angle is above the default or a region is given, a fitting grid of at least
+    :data:`FIT_GRID` angles so that both hold between the samples too."""
+    angle = run.settings["min_transmission_angle"]
+    dense = angle > DEFAULT_MIN_TRANSMISSION_ANGLE or any(c.regional for c in run.constraints)
+    return dict(constraints=run.constraints, normalization=run.norm, min_sin=math.sin(angle + REFINE_MARGIN),
+                substeps=math.ceil(FIT_GRID / len(run.unit)) if dense else 1)
+
+
 def _incumbents(run: _Run, budget: float, seed: int) -> None:
-    """Stage 1: enumerated topologies (those the design constraints admit), multi-start fits,
-    exact refinement; verify the best few (``max(3, 2 k)`` for ``solutions = k``, each refined)."""
+    """Stage 1: enumerated topologies (those the design constraints admit), multi-start fits
+    shaped by the constraints and the minimum angle (:func:`_fit_options`), exact refinement
+    within ``budget`` seconds and the run's work budget; verify the best few (``max(3, 2 k)`` for
+    ``solutions = k``, each refined)."""
     from .constraints import admits
     from .incumbent import find_incumbents
 
     start = time.perf_counter()
     found = find_incumbents(run.unit, run.settings["max_nodes"], time_budget=budget, seed=seed,
                             refine=_refiner(run, run.constraints), admit=functools.partial(admits, run.constraints),
-                            exact_needed=run.settings["solutions"])
+                            exact_needed=run.settings["solutions"], work=run.settings["incumbent_work"],
+                            **_fit_options(run))
     run.timed("incumbent", time.perf_counter() - start)
     run.note("incumbent", f"{len(found)} topologies fitted in {time.perf_counter() - start:.1f}s")
     alternatives = run.settings["solutions"] > 1
     for rank, cand in enumerate(found[:max(3, 2 * run.settings["solutions"])]):
         linkage = run.norm.linkage_to_user(cand.linkage)
-        # The fits know nothing of the design constraints, and only the leader was refined
-        # (minimum transmission angle): refinement imposes both.
+        # Only the leader was refined: refinement imposes the constraints and the angle exactly
+        # on the others (the fits already aimed at both).
         if run.constraints or (alternatives and rank > 0):
             linkage = _refine(run, linkage)
         run.consider(f"incumbent #{rank + 1}", linkage)
@@ -697,6 +715,7 @@ def synthesize(
     mip_gap: float = 1e-4,
     micp: bool = True,
     incumbent_time: float | None = None,
+    incumbent_work: int | None = None,
     cut_rounds: int = 2,
     tolerance: float = 1e-6,
     micp_options: Mapping[str, Any] | None = None,
@@ -712,7 +731,10 @@ def synthesize(
     quadratics) or "gurobi"; ``time_limit`` (seconds) bounds the whole call: a time limit returns
     the best verified linkage with its gap. ``min_transmission_angle`` (radians) is enforced by
     refinement and checked over the dense cycle. ``micp=False`` runs the incumbent engine only.
-    ``incumbent_time`` defaults to half of ``time_limit`` (it stops early on an exact fit). ``weight`` (w, the cost of a node in the MICP's objective)
+    ``incumbent_time`` defaults to half of ``time_limit`` (it stops early on an exact fit); it
+    only stops work: the incumbent engine's budget is ``incumbent_work`` starts fitted (default
+    :data:`~linkage_micp.incumbent.DEFAULT_WORK`), so that a seed gives the same answer on a fast
+    and a loaded machine while the time is not reached. ``weight`` (w, the cost of a node in the MICP's objective)
     defaults to that of :class:`~linkage_micp.model.MICPOptions`. ``cut_rounds``: extra MICP rounds
     of the verify-and-cut loop. ``micp_options`` override fields of
     :class:`linkage_micp.model.MICPOptions`. ``constraints``: design constraints of
@@ -740,11 +762,12 @@ def synthesize(
         raise OptionsError(f"solutions must be a positive integer (how many distinct topologies), got {solutions!r}")
     if micp:
         _check_solver(solver)
+    incumbent_work = _work_budget(incumbent_work)
     settings: dict[str, Any] = dict(max_nodes=int(max_nodes), pieces=int(pieces), solver=solver,
                                     time_limit=float(time_limit), min_transmission_angle=min_transmission_angle,
                                     min_transmission_angle_deg=math.degrees(min_transmission_angle),
                                     seed=seed, weight=weight, mip_gap=mip_gap, micp=micp, T=len(points))
-    settings.update(constraints=[repr(c) for c in constraints], solutions=solutions)
+    settings.update(constraints=[repr(c) for c in constraints], solutions=solutions, incumbent_work=incumbent_work)
     run = _Run(points, settings, float(time_limit), progress, log, constraints)
     budget = incumbent_time if incumbent_time is not None else time_limit / (2.0 if micp else 1.0)
     _incumbents(run, max(0.5, min(budget, run.remaining() - 1.0)), seed)
@@ -769,3 +792,14 @@ def _check_solver(solver: str) -> None:
             f"solver {solver!r} needs the Python package {module!r}, which is not installed; "
             f"install it or pass solver='highs' (or micp=False for the incumbent engine only)"
         )
+
+
+def _work_budget(work: int | None) -> int:
+    """``incumbent_work`` checked (None: :data:`~linkage_micp.incumbent.DEFAULT_WORK`)."""
+    from .incumbent import DEFAULT_WORK
+
+    if work is None:
+        return DEFAULT_WORK
+    if isinstance(work, bool) or not isinstance(work, int) or work < 1:
+        raise OptionsError(f"incumbent_work must be a positive integer (starts fitted), got {work!r}")
+    return work

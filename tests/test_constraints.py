@@ -10,7 +10,7 @@ from linkage_micp.constraints import (BoundedRegion, FixedCentre, FixedPivot, Fo
                                       SizeLimits, apply_to_micp, check, refine_extra)
 from linkage_micp.errors import OptionsError
 from linkage_micp.extract import constraint_violations, set_start
-from linkage_micp.kinematics import simulate
+from linkage_micp.kinematics import simulate, trajectory_error
 from linkage_micp.model import MICPOptions, build_model
 from linkage_micp.references import compact_four_bar, four_bar
 from linkage_micp.topology import Topology
@@ -340,3 +340,49 @@ def test_refine_pins_a_fixed_pivot():
     np.testing.assert_allclose(result.linkage.node("ground").position, (3.8, 0.2), atol=1e-9)
     boxed = refine(four_bar(), TARGET, extra=refine_extra([FixedPivot(3.8, 0.2, tol=0.05)]))
     assert boxed.success and np.max(np.abs(np.subtract(boxed.linkage.node("ground").position, (3.8, 0.2)))) <= 0.05 + 1e-7
+
+
+# ------------------------------------------------------------------- the incumbent engine's fits
+
+
+def unit_fits(constraints, n_starts=4, seed=0):
+    """Fits of the four-bar's topology to its 10-sample curve, normalized, with ``constraints``
+    in user units; returns the fits and their linkages moved back to user units."""
+    from linkage_micp.incumbent import fit_topology
+    from linkage_micp.target import normalize
+    from linkage_micp.topology import canonical_form
+
+    unit, norm = normalize(TARGET)
+    fits = fit_topology(canonical_form(Topology.of(four_bar())), unit, n_starts=n_starts,
+                        rng=np.random.default_rng(seed), constraints=constraints, normalization=norm, substeps=3)
+    return fits, [norm.linkage_to_user(f.linkage) for f in fits]
+
+
+def test_fits_pin_centre_and_pivot_in_user_units():
+    """Pins are fixed parameters: every fit has them, to round-off of the unit mapping."""
+    fits, linkages = unit_fits([FixedCentre(0.3, -0.2), FixedPivot(4.2, 0.1)])
+    assert fits
+    for fit in linkages:
+        np.testing.assert_allclose(fit.motor.center, (0.3, -0.2), atol=1e-12)
+        assert check(fit, [FixedPivot(4.2, 0.1, tol=1e-12)]) == []
+
+
+@pytest.mark.parametrize("constraint, loose", [
+    (RodLengthLimits(max_length=2.8), RodLengthLimits(max_length=2.81)),
+    (BoundedRegion(NARROW), BoundedRegion(rectangle(-1.51, -1.51, 3.51, 3.51))),
+    (ForbiddenRegion(rectangle(0.6, -0.3, 1.4, 0.3)), ForbiddenRegion(rectangle(0.61, -0.29, 1.39, 0.29))),
+])
+def test_fit_penalties_steer_the_fits_into_the_constraint(constraint, loose):
+    """The four-bar breaks each constraint (a 3.5 rod; the ground at x = 4; the crank pin passes
+    through the rectangle). The best fit that states it meets it but for the slack of a soft
+    penalty (it meets ``loose``, the constraint relaxed by 0.01) close to the target, and
+    refinement from it then meets it exactly."""
+    pytest.importorskip("cyipopt")
+    from linkage_micp.refine import refine
+
+    assert check(four_bar(), [loose])
+    _, linkages = unit_fits([constraint])
+    assert check(linkages[0], [loose]) == [] and trajectory_error(linkages[0], TARGET).rms_rel < 0.05
+    refined = refine(linkages[0], TARGET, extra=refine_extra([constraint]))
+    assert refined.success and check(refined.linkage, [constraint]) == []
+    assert trajectory_error(refined.linkage, TARGET).rms_rel < 0.05

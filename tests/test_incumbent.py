@@ -175,3 +175,165 @@ def test_exact_refinement_never_makes_the_best_worse():
                              refine=partial(refine, min_transmission_angle=math.radians(5.0)))
     assert hooked[0].assembles
     assert hooked[0].sum_sq <= plain[0].sum_sq
+
+
+# ------------------------------------------------------------------- design constraints in the fits
+
+
+def test_alignment_scores_match_the_direct_sums():
+    """The FFT correlations equal the sums over every crank restart they replace."""
+    from linkage_micp.incumbent import _alignment_scores
+
+    rng = np.random.default_rng(5)
+    u = rng.normal(size=(3, 7)) + 1j * rng.normal(size=(3, 7))
+    v = rng.normal(size=7) + 1j * rng.normal(size=7)
+    fixed = rng.normal(size=3) + 1j * rng.normal(size=3)
+    free, scales = _alignment_scores(u, v, (1, -1), None)
+    given, _ = _alignment_scores(u, v, (1, -1), fixed)
+    d = np.arange(7)
+    for b in range(3):
+        for k, (o, s) in enumerate((o, s) for o in (1, -1) for s in range(7)):
+            curve = u[b, (s + o * d) % 7]
+            scale = np.vdot(curve, v) / np.vdot(curve, curve).real
+            assert scales[b, k] == pytest.approx(scale, rel=1e-12)
+            assert free[b, k] == pytest.approx(np.sum(np.abs(scale * curve - v) ** 2), rel=1e-9, abs=1e-12)
+            assert given[b, k] == pytest.approx(np.sum(np.abs(fixed[b] * curve - v) ** 2), rel=1e-9, abs=1e-12)
+
+
+def test_pinned_centre_recovers_a_hidden_four_bar_exactly():
+    from linkage_micp.constraints import FixedCentre
+
+    target, truth = unit_target(four_bar())
+    topology = canonical_form(Topology.of(four_bar()))
+    fits = fit_topology(topology, target, n_starts=8, rng=np.random.default_rng(0),
+                        constraints=[FixedCentre(*truth.motor.center)])
+    assert fits and all(f.linkage.motor.center == truth.motor.center for f in fits)   # a fixed parameter
+    assert trajectory_error(fits[0].linkage, target).rms_rel < 1e-9
+
+
+def test_pinned_pivot_recovers_a_hidden_four_bar_exactly():
+    from linkage_micp.constraints import FixedPivot
+
+    target, truth = unit_target(four_bar())
+    ground = truth.node("ground").position
+    topology = canonical_form(Topology.of(four_bar()))
+    fits = fit_topology(topology, target, n_starts=8, rng=np.random.default_rng(0), constraints=[FixedPivot(*ground)])
+    assert fits and all(any(n.position == ground for n in f.linkage.nodes if n.kind == "fixed") for f in fits)
+    assert trajectory_error(fits[0].linkage, target).rms_rel < 1e-9
+    assert fit_topology(topology, target, constraints=[FixedPivot(*ground), FixedPivot(0.0, 0.0)]) == []
+
+
+def test_pins_are_far_from_the_truth_and_still_hold():
+    """A centre and a pivot both pinned away from the true ones: every fit keeps both exactly."""
+    from linkage_micp.constraints import FixedCentre, FixedPivot
+
+    target, _ = unit_target(five_node())
+    topology = canonical_form(Topology.of(five_node()))
+    fits = fit_topology(topology, target, n_starts=4, rng=np.random.default_rng(1),
+                        constraints=[FixedCentre(0.1, -0.6), FixedPivot(0.5, 0.5)])
+    assert fits
+    for f in fits:
+        assert f.linkage.motor.center == (0.1, -0.6)
+        assert any(n.position == (0.5, 0.5) for n in f.linkage.nodes if n.kind == "fixed")
+
+
+def test_minimum_angle_fits_hold_it_over_the_dense_cycle():
+    """Fits asked for 25 degrees (plus the 1 degree margin) on a grid of 3 angles per sample to a
+    four-bar's curve whose own angle drops to 10.5 degrees: the best fits hold at least 25 degrees over the dense cycle (the soft penalty leaves them within
+    the margin; the unconstrained best dips below)."""
+    from linkage_micp.references import random_linkage
+
+    hidden = random_linkage(4, np.random.default_rng(5), min_sin=0.1)
+    target, _ = unit_target(hidden)
+    topology = canonical_form(Topology.of(hidden))
+    wanted = math.radians(25.0)
+    plain = fit_topology(topology, target, n_starts=4, rng=np.random.default_rng(2))
+    assert trajectory_error(plain[0].linkage, target).min_sin_angle < math.sin(wanted)
+    fits = fit_topology(topology, target, n_starts=4, rng=np.random.default_rng(2), substeps=3,
+                        min_sin=math.sin(wanted + math.radians(1.0)))
+    assert len(fits) >= 4
+    assert all(trajectory_error(f.linkage, target).min_sin_angle >= math.sin(wanted) for f in fits[:4])
+
+
+def test_penalty_jacobians_match_finite_differences():
+    """The design constraints' penalty residuals and their exact derivatives (regions, rods)."""
+    from linkage_micp.constraints import BoundedRegion, ForbiddenRegion, RodLengthLimits
+    from linkage_micp.incumbent import _Problem, _orientations, _residuals, _setup
+
+    target, _ = unit_target(five_node())
+    topology = canonical_form(Topology.of(five_node()))
+    constraints = [BoundedRegion([(-0.6, -0.7), (0.6, -0.7), (0.6, 0.5), (-0.6, 0.5)]),
+                   ForbiddenRegion([(-0.1, -0.1), (0.1, -0.1), (0.0, 0.15)]), RodLengthLimits(0.3, 0.6)]
+    setup = _setup(topology, constraints, None)
+    problem = _Problem(topology, target, np.linspace(0, 2 * np.pi, 2 * T, endpoint=False), 2, 0.1, 0.0, 5.0,
+                       tuple(setup.penalties), 1.0)
+    x, _ = _aligned(topology, target)
+    direction, orientation = np.ones(len(x)), _orientations(topology, x)
+    r, jac = _residuals(problem, x, direction, orientation, jacobian=True)
+    penalties = slice(2 * T, r.shape[1] - x.shape[1])
+    assert np.all(np.isfinite(r)) and np.any(r[:, penalties] > 0)
+    step = 1e-7
+    for j in range(x.shape[1]):
+        shifted = x.copy()
+        shifted[:, j] += step
+        numeric = (_residuals(problem, shifted, direction, orientation)[0] - r) / step
+        np.testing.assert_allclose(jac[:, penalties, j], numeric[:, penalties], atol=1e-4)
+
+
+def _aligned(topology, target):
+    """A few aligned starts that assemble (for the derivative checks)."""
+    x, direction, _ = _aligned_starts(topology, target, 64, (1,), np.random.default_rng(6))
+    return x[np.all(np.isfinite(x), axis=1)][:4], direction
+
+
+# -------------------------------------------------------------------------- budgets and determinism
+
+
+def test_work_budget_and_rounds_are_honoured(monkeypatch):
+    import linkage_micp.incumbent as incumbent
+
+    calls = []
+    real = incumbent.fit_topology
+
+    def counted(topology, target, **options):
+        calls.append(options["n_starts"])
+        return real(topology, target, **options)
+
+    monkeypatch.setattr(incumbent, "fit_topology", counted)
+    target, _ = unit_target(five_node())
+    find_incumbents(target, 4, work=200, seed=0)
+    spent = np.cumsum([2 * n for n in calls])
+    assert spent[-2] < 200 <= spent[-1]                  # the last fit started under the budget
+    calls.clear()
+    find_incumbents(target, 4, work=10**6, rounds=2, seed=0)
+    assert calls == [8] * 3 + [16] * 3                   # two rounds over the three topologies
+
+
+def test_same_seed_same_answer_on_a_slowed_run():
+    """The budget is work, not time: a refine hook that sleeps changes nothing."""
+    import time
+
+    target, _ = unit_target(five_node())
+
+    def hook(delay):
+        def refine(linkage, points):
+            time.sleep(delay)
+            return SimpleNamespace(linkage=linkage, success=False)
+        return refine
+
+    runs = [find_incumbents(target, 4, seed=3, work=300, time_budget=120.0, refine=hook(delay))
+            for delay in (0.0, 0.2)]
+    assert [c.linkage.to_dict() for c in runs[0]] == [c.linkage.to_dict() for c in runs[1]]
+    assert runs[0][0].rms_rel > 1e-6                      # no exact fit: the whole budget was spent
+
+
+def test_no_admitted_topology_returns_at_once():
+    import threading
+
+    target, _ = unit_target(four_bar())
+    out = []
+    worker = threading.Thread(target=lambda: out.append(find_incumbents(target, 4, admit=lambda t: False)),
+                              daemon=True)
+    worker.start()
+    worker.join(timeout=10.0)
+    assert out == [[]]

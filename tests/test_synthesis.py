@@ -204,3 +204,26 @@ def test_sized_micp_options_make_the_start_a_feasible_point(target):
     assert options.sos == "native" and options.pieces == 5 and options.sectors >= 8
     assert set_start(build_model(target, options), four_bar())
     assert size_micp_options(norm, None, max_nodes=4, box=9.0).box == 9.0
+
+
+@pytest.mark.parametrize("which", ["centre", "pivot"])
+def test_a_pin_where_the_hidden_four_bar_has_it_gives_it_back_exactly(target, which):
+    from linkage_micp.constraints import FixedCentre, FixedPivot
+
+    pin = FixedCentre(*four_bar().motor.center) if which == "centre" else FixedPivot(*four_bar().node("ground").position)
+    result = synthesize(target, max_nodes=4, micp=False, time_limit=60, constraints=[pin])
+    assert result.ok and result.verification.error.rms_rel < 1e-9
+
+
+def test_incumbent_work_is_checked_and_recorded(target):
+    with pytest.raises(OptionsError, match="incumbent_work"):
+        synthesize(target, max_nodes=4, micp=False, incumbent_work=0)
+    result = synthesize(target, max_nodes=4, micp=False, incumbent_work=64)
+    assert result.settings["incumbent_work"] == 64
+
+
+def test_no_admitted_topology_ends_without_a_linkage(target):
+    from linkage_micp.constraints import SizeLimits
+
+    result = synthesize(target, max_nodes=4, micp=False, time_limit=600, constraints=[SizeLimits(nodes=5)])
+    assert not result.ok and not result.candidates

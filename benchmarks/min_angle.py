@@ -1,0 +1,161 @@
+"""A minimum transmission angle on shape targets: the pipeline against a plain multi-start fit.
+
+For each gallery target (``benchmarks/targets/gallery.json``), minimum angle (``--angles``,
+degrees) and node bound K (``--nodes``) two methods get ``--time`` seconds each:
+
+- ``pipeline``: :func:`linkage_micp.synthesis.synthesize` with ``min_transmission_angle`` (the
+  incumbent engine aims at the angle, refinement imposes it, verification checks it; the MICP
+  stage unless ``--no-micp``);
+- ``plain``: a multi-start least-squares fit written here, independent of the incumbent engine:
+  for every topology of :func:`~linkage_micp.enumeration.topologies_up_to` in turn, a random
+  pose (crank centre and every node's position at crank angle 0 uniform in the normalized box
+  ``[-1, 1]^2``) is fitted by :func:`scipy.optimize.least_squares` (finite differences) to the
+  residuals ``E(t_d) - target_d`` at the samples plus ``10 max(0, sin(angle + 1 deg) - |sin|)``
+  at every dyad on ``4 T`` crank angles (1 where a dyad fails to assemble), until the time is
+  spent; its best fit that verifies is kept.
+
+Both answers are scored by :func:`linkage_micp.verify.verify` with the same minimum angle (dense
+full cycle). ``ratio`` is the pipeline's rms_rel over the plain fit's (at most 1: no worse).
+
+Usage::
+
+    python benchmarks/min_angle.py --targets heart kidney jansen --angles 20 30 --nodes 4 5 6
+    python benchmarks/min_angle.py --targets heart --angles 20 --nodes 4 --time 60 --no-micp
+
+Writes ``benchmarks/results/min_angle_<variant>.{md,json}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from _common import (command, finish_machine, gallery, machine, machine_line, table, timed, variant,
+                     write_results)
+from linkage_micp.enumeration import topologies_up_to
+from linkage_micp.errors import LinkageFormatError
+from linkage_micp.kinematics import simulate
+from linkage_micp.linkage import Linkage
+from linkage_micp.synthesis import REFINE_MARGIN, synthesize
+from linkage_micp.target import normalize
+from linkage_micp.topology import Topology
+from linkage_micp.verify import verify
+
+PENALTY = 10.0
+"""Weight of the plain fit's transmission-angle hinge."""
+
+
+def _linkage(topology: Topology, p: np.ndarray) -> Linkage | None:
+    """The linkage of parameters ``p`` (crank centre, then the pose at angle 0), or None."""
+    try:
+        return Linkage.from_pose(p[:2], 1, p[2:].reshape(-1, 2), topology.kinds, topology.parents,
+                                 end_effector=topology.end_effector)
+    except LinkageFormatError:
+        return None
+
+
+def _residuals(p: np.ndarray, topology: Topology, unit: np.ndarray, min_sin: float) -> np.ndarray:
+    """End-effector errors at the samples and the angle hinge on ``4 T`` angles (1 where the
+    linkage is no linkage or a dyad does not assemble)."""
+    samples, movable = len(unit), [i for i, kind in enumerate(topology.kinds) if kind == "movable"]
+    linkage = _linkage(topology, p)
+    if linkage is None:
+        return np.ones(2 * samples + 4 * samples * len(movable))
+    sim = simulate(linkage, 4 * samples)
+    error = np.nan_to_num(sim.end_effector_path[::4] - unit, nan=1.0).ravel()
+    sines = np.nan_to_num(np.abs(sim.sin_angles[:, movable]), nan=0.0).ravel()
+    return np.concatenate([error, PENALTY * np.maximum(0.0, min_sin - sines)])
+
+
+def plain_fit(points: np.ndarray, max_nodes: int, angle: float, seconds: float, seed: int
+              ) -> tuple[Linkage | None, int]:
+    """The plain multi-start fit (module docstring): its best verified linkage (user units) and
+    the number of starts it fitted."""
+    unit, norm = normalize(points)
+    rng = np.random.default_rng(seed)
+    topologies = topologies_up_to(max_nodes)
+    min_sin = math.sin(angle + REFINE_MARGIN)
+    best, best_error, starts = None, math.inf, 0
+    deadline = time.perf_counter() + seconds
+    while time.perf_counter() < deadline:
+        topology = topologies[starts % len(topologies)]
+        start = rng.uniform(-1.0, 1.0, size=2 + 2 * topology.size)
+        starts += 1
+        fit = least_squares(_residuals, start, args=(topology, unit, min_sin), max_nfev=100 * len(start))
+        linkage = _linkage(topology, fit.x)
+        if linkage is None:
+            continue
+        linkage = norm.linkage_to_user(linkage)
+        verdict = verify(linkage, points, min_transmission_angle=angle)
+        if verdict.valid and verdict.error.rms_rel < best_error:
+            best, best_error = linkage, verdict.error.rms_rel
+    return best, starts
+
+
+def _score(linkage: Linkage | None, points: np.ndarray, angle: float) -> dict[str, Any]:
+    """rms_rel, validity, nodes and the dense-cycle transmission angle under ``angle``."""
+    if linkage is None:
+        return {"rms_rel": None, "valid": False, "nodes": None, "angle_deg": None}
+    v = verify(linkage, points, min_transmission_angle=angle)
+    return {"rms_rel": float(v.error.rms_rel) if v.valid else None, "valid": v.valid,
+            "nodes": len(linkage.nodes), "angle_deg": math.degrees(v.transmission_angle)}
+
+
+def run_case(points: np.ndarray, max_nodes: int, angle_deg: float, args: argparse.Namespace) -> dict[str, Any]:
+    """Both methods on one target, angle and K."""
+    angle = math.radians(angle_deg)
+    result, seconds = timed(synthesize, points, max_nodes=max_nodes, min_transmission_angle=angle,
+                            time_limit=args.time, seed=args.seed, micp=not args.no_micp)
+    (plain, starts), plain_seconds = timed(plain_fit, points, max_nodes, angle, args.time, args.seed)
+    pipeline, baseline = _score(result.linkage, points, angle), _score(plain, points, angle)
+    ratio = None
+    if pipeline["rms_rel"] is not None and baseline["rms_rel"]:
+        ratio = pipeline["rms_rel"] / baseline["rms_rel"]
+    return {"K": max_nodes, "angle_deg": angle_deg, "pipeline": pipeline, "pipeline_seconds": seconds,
+            "plain": baseline, "plain_seconds": plain_seconds, "plain_starts": starts, "ratio": ratio}
+
+
+def markdown(rows: list[dict[str, Any]], args: argparse.Namespace, info: dict[str, Any]) -> list[str]:
+    lines = ["# Minimum transmission angle: pipeline vs a plain multi-start fit", "",
+             f"Command: `{args.command}` (seed {args.seed}).", machine_line(info), "",
+             "rms_rel of the verified answer (dense cycle, angle >= the minimum); `-`: none verified.", ""]
+    lines += table(["target", "T", "K", "min angle", "pipeline rms_rel", "angle", "nodes", "s",
+                    "plain rms_rel", "angle", "nodes", "starts", "ratio"],
+                   [[r["target"], r["T"], r["K"], r["angle_deg"], r["pipeline"]["rms_rel"], r["pipeline"]["angle_deg"],
+                     r["pipeline"]["nodes"], r["pipeline_seconds"], r["plain"]["rms_rel"], r["plain"]["angle_deg"],
+                     r["plain"]["nodes"], r["plain_starts"], r["ratio"]] for r in rows])
+    return lines
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--targets", nargs="+", default=["heart", "kidney", "jansen"])
+    parser.add_argument("--angles", nargs="+", type=float, default=[20.0, 30.0])
+    parser.add_argument("--nodes", nargs="+", type=int, default=[4, 5, 6])
+    parser.add_argument("--time", type=float, default=120.0, help="seconds per method and case")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-micp", action="store_true", help="the pipeline without its MICP stage")
+    args = parser.parse_args(argv)
+    args.command = command("min_angle.py", argv)
+    info = machine()
+    rows = []
+    for target in gallery(args.targets):
+        for angle in args.angles:
+            for k in args.nodes:
+                row = {"target": target.name, "T": len(target.points), **run_case(target.points, k, angle, args)}
+                print(row, flush=True)
+                rows.append(row)
+    name = variant(False, args.time, 120.0, args.targets) + ("_nomicp" if args.no_micp else "")
+    write_results("min_angle", name, markdown(rows, args, finish_machine(info)),
+                  {"command": args.command, "seed": args.seed, "machine": finish_machine(info), "rows": rows})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
