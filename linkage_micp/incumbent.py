@@ -3,38 +3,43 @@
 The MICP (Eq. MICP) proves global optimality, but a branch-and-bound solver without a good
 incumbent wastes most of its time; this module finds excellent incumbents in seconds, which the
 pipeline hands to the solver as a MIP start. For a fixed topology the geometry is the continuous
-part of the paper's exact problem (Eq. NLP); here it is fitted by unconstrained least squares:
+part of the paper's exact problem (Eq. NLP); here it is fitted by least squares:
 
 - parameters: the crank centre ``c`` and the positions at crank angle 0 of every node (the motor
   node's position fixes the crank radius and phase; the rod lengths follow from the pose, as in
   :meth:`Linkage.from_pose`); each movable node keeps the orientation of its starting pose;
+  parameters a design constraint pins (a fixed crank centre or pivot, :class:`FitSetup`) are
+  fixed: their Levenberg-Marquardt step is zero;
 - residuals: the end-effector error ``E(t_d) - target_d`` at the ``T`` crank steps
-  ``t_d = 2*pi*d/T`` (the objective of Eq. NLP); a soft box ``max(0, |x_j| - box)`` on every
-  coordinate (the bounds of Eq. NLP); and, in a second phase, the soft singularity penalty
-  ``weight * max(0, min_sin - |sin|)`` of every dyad at ``substeps * T`` equally spaced crank
-  angles (the transmission-angle constraint of Eq. NLP, softened). The penalty is added only
-  once the fit has converged: the path to an exact fit often crosses near-singular poses, and
-  penalizing them from the start stalls the fit far from it;
+  ``t_d = 2*pi*d/T`` (the objective of Eq. NLP); the design constraints' penalties on the
+  fitting grid (:data:`Penalty`: regions, rod limits; from the start); a soft box
+  ``max(0, |x_j| - box)`` on every coordinate (the bounds of Eq. NLP); and, in a second phase,
+  the soft singularity penalty ``weight * max(0, min_sin - |sin|)`` of every dyad at
+  ``substeps * T`` equally spaced crank angles (the transmission-angle constraint of Eq. NLP,
+  softened; ``min_sin`` is the user's minimum angle plus a margin in the pipeline). The penalty
+  is added only once the fit has converged: the path to an exact fit often crosses near-singular
+  poses, and penalizing them from the start stalls the fit far from it;
 - assembly: a step after which some dyad's circles fail to meet (``h2 < 0`` in
   :func:`~linkage_micp.kinematics.dyad`) at one of those angles is rejected, so every iterate
   assembles on the fitting grid (an infinite barrier);
 - solver: Levenberg-Marquardt with Marquardt's diagonal scaling, run on all starts of a topology
-  at once, with the exact Jacobian (forward-mode through the dyads: implicit differentiation
-  of the circle equations).
+  at once (in chunks that bound the memory), with the exact Jacobian (forward-mode through the
+  dyads: implicit differentiation of the circle equations).
 
 Starts are random linkages of the topology, drawn as
 :func:`~linkage_micp.references.random_linkage` draws them (each dyad assembling over the
-cycle), each moved onto the target by the similarity, crank phase and direction that best map
-its end-effector curve onto the target (Procrustes): the fits then start from the target's shape
-rather than from random placements, which raises the share of starts that reach an exact fit
-tenfold on the hard 5- and 6-node targets of ``benchmarks/incumbent_recovery.py``. They are
-screened by their initial residual, raced for a few iterations, and the best are fitted to
-convergence. :func:`find_incumbents` runs
-this over :func:`~linkage_micp.enumeration.topologies_up_to` in rounds of successive halving
-under a time budget, re-simulates the best fits exactly
-(:func:`~linkage_micp.kinematics.trajectory_error`, dense full cycle), hands a fit to the optional
-exact refinement only when it beats every candidate so far, and ranks the topologies by their
-best exact error.
+cycle with at least the wanted ``|sin|``), each moved onto the target by the similarity, crank
+phase and direction that best map its end-effector curve onto the target (Procrustes, by FFT
+over all ``2T`` restarts; about the pinned point when one is pinned): the fits then start from
+the target's shape rather than from random placements, which raises the share of starts that
+reach an exact fit tenfold on the hard 5- and 6-node targets of
+``benchmarks/incumbent_recovery.py``. They are screened by their initial residual, raced for a
+few iterations, and the best are fitted to convergence. :func:`find_incumbents` runs this over
+:func:`~linkage_micp.enumeration.topologies_up_to` in rounds of successive halving under a work
+budget (starts fitted; the wall-clock budget only stops work), re-simulates the best fits
+exactly (:func:`~linkage_micp.kinematics.trajectory_error`, dense full cycle), hands a fit to the
+optional exact refinement only when it beats every candidate so far, and ranks the topologies
+by their best exact error.
 """
 
 from __future__ import annotations
@@ -61,11 +66,13 @@ if TYPE_CHECKING:
 __all__ = ["Fit", "Candidate", "FitSetup", "FitView", "Penalty", "hinge", "fit_topology", "find_incumbents",
            "DEFAULT_WORK"]
 
-DEFAULT_WORK = 2000
+DEFAULT_WORK = 1200
 """Default work budget of :func:`find_incumbents`: starts fitted to convergence, summed over its
-fits (a fit of ``n`` starts per crank direction costs ``2 n``). On the 2-core machine of
-``benchmarks/`` (idle) K = 4 spends it in about 10 s, K = 5 in about 15 s and K = 6 (two rounds
-over 65 topologies) in about 30 s, with T = 20; an exact fit stops the search far sooner."""
+fits (a fit of ``n`` starts per crank direction costs ``2 n``): for K = 6 one full round over
+its 65 topologies and a little of the next. On the 2 cores of the development machine, shared
+(load average 4-5.5), the 20-sample heart curve spends it in 17 s at K = 4, 31 s at K = 5 and
+43 s at K = 6 (a minimum angle of 20 degrees, which doubles the fitting grid, cost 1.5-2.3x as
+much at the same work); an exact fit stops the search far sooner."""
 
 _PLACEMENT_TRIES = 8
 """Random poses tried per movable node when drawing a random linkage (:func:`_random_linkages`)."""
