@@ -77,11 +77,11 @@ much at the same work); an exact fit stops the search far sooner."""
 _PLACEMENT_TRIES = 8
 """Random poses tried per movable node when drawing a random linkage (:func:`_random_linkages`)."""
 
-_ALIGN_ELEMENTS = 2**22
+_ALIGN_ELEMENTS = 2**18
 """Curve samples (linkages times ``T``) drawn and aligned at once, at most 2048 linkages
 (:func:`_aligned_starts`): bounds the memory, linear in ``T``."""
 
-_FIT_ELEMENTS = 2**22
+_FIT_ELEMENTS = 2**20
 """Jacobian entries per node (starts times grid angles times parameters) evaluated at once
 (:func:`_fit` fits the starts in chunks of that size): bounds the memory, linear in ``T``."""
 
@@ -604,12 +604,21 @@ def _fit(problem: _Problem, starts: _Starts, max_iterations: int) -> tuple[np.nd
     return np.concatenate([x for x, _ in out]), np.concatenate([r for _, r in out])
 
 
+def _evaluate(problem: _Problem, starts: _Starts) -> np.ndarray:
+    """The residuals of ``starts`` (no Jacobian), in chunks of at most :data:`_FIT_ELEMENTS`
+    grid coordinates per node."""
+    chunk = max(1, _FIT_ELEMENTS // (2 * len(problem.angles)))
+    return np.concatenate([_residuals(problem, part.x, part.direction, part.orientation)[0]
+                           for part in (starts.take(np.arange(first, min(first + chunk, len(starts))))
+                                        for first in range(0, len(starts), chunk))])
+
+
 def _penalized(problem: _Problem, starts: _Starts, max_iterations: int) -> tuple[np.ndarray, np.ndarray]:
     """Second phase: re-fit with the singularity penalty of ``problem`` the starts where a
     penalty is active. (Penalizing singularity from the start makes the fit stall far from exact
     solutions: the path to them often crosses near-singular poses.) Returns all points and their
     residuals."""
-    r, _ = _residuals(problem, starts.x, starts.direction, starts.orientation)
+    r = _evaluate(problem, starts)
     rows = np.flatnonzero(np.any(r[:, 2 * len(problem.target):-starts.x.shape[1]] > 0.0, axis=1))
     x = starts.x
     if rows.size:
@@ -694,7 +703,7 @@ def fit_topology(
     x, direction, frozen = _aligned_starts(topology, target, screen * race * n_starts * len(directions),
                                            directions, rng, setup, min_sin)
     starts = _Starts(x, direction, _orientations(topology, x), frozen)
-    cost = np.sum(_residuals(problem, x, direction, starts.orientation)[0] ** 2, axis=1)
+    cost = np.sum(_evaluate(problem, starts) ** 2, axis=1)
     best = np.argsort(np.where(np.isfinite(cost), cost, np.inf))[: race * n_starts * len(directions)]
     starts = starts.take(best[np.isfinite(cost[best])])
     if len(starts) == 0:

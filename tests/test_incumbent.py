@@ -337,3 +337,15 @@ def test_no_admitted_topology_returns_at_once():
     worker.start()
     worker.join(timeout=10.0)
     assert out == [[]]
+
+
+def test_fits_in_memory_chunks_are_the_same_fits(monkeypatch):
+    """Fitting one start at a time (the memory bound of long targets) changes no result."""
+    import linkage_micp.incumbent as incumbent
+
+    target, _ = unit_target(five_node())
+    topology = canonical_form(Topology.of(five_node()))
+    whole = fit_topology(topology, target, n_starts=2, rng=np.random.default_rng(7))
+    monkeypatch.setattr(incumbent, "_FIT_ELEMENTS", 1)
+    chunked = fit_topology(topology, target, n_starts=2, rng=np.random.default_rng(7))
+    assert [f.linkage.to_dict() for f in chunked] == [f.linkage.to_dict() for f in whole]
