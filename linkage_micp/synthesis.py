@@ -373,6 +373,15 @@ def _refiner(run: _Run, constraints: Sequence[DesignConstraint], margin: float =
                              extra=refine_extra(constraints, margin) if constraints else None)
 
 
+def _refine_in_user_units(run: _Run, refine: Callable[[Linkage, np.ndarray], Any], linkage: Linkage,
+                          target_unit: np.ndarray) -> Any:
+    """The incumbent engine's refine hook: ``refine`` of ``linkage`` (normalized units) against the
+    run's target in user units, where the design constraints are stated, with the refined
+    linkage mapped back to normalized units."""
+    result = refine(run.norm.linkage_to_user(linkage), run.target)
+    return dataclasses.replace(result, linkage=run.norm.linkage_to_unit(result.linkage))
+
+
 def _fit_options(run: _Run) -> dict[str, Any]:
     """The incumbent engine's fit options of a run: its design constraints (stated on the fits),
     the minimum transmission angle plus :data:`REFINE_MARGIN` as the fits' ``min_sin``, and, when
@@ -394,7 +403,8 @@ def _incumbents(run: _Run, budget: float, seed: int) -> None:
 
     start = time.perf_counter()
     found = find_incumbents(run.unit, run.settings["max_nodes"], time_budget=budget, seed=seed,
-                            refine=_refiner(run, run.constraints), admit=functools.partial(admits, run.constraints),
+                            refine=functools.partial(_refine_in_user_units, run, _refiner(run, run.constraints)),
+                            admit=functools.partial(admits, run.constraints),
                             exact_needed=run.settings["solutions"], work=run.settings["incumbent_work"],
                             **_fit_options(run))
     run.timed("incumbent", time.perf_counter() - start)
@@ -729,8 +739,9 @@ def synthesize(
     ``max_nodes`` K bounds the nodes (motor + fixed + movable); ``pieces`` is S, the breakpoints
     of the MICP's square bounds; ``solver`` "highs" (all-linear MICP) or "scip" (native SOS and
     quadratics) or "gurobi"; ``time_limit`` (seconds) bounds the whole call: a time limit returns
-    the best verified linkage with its gap. ``min_transmission_angle`` (radians) is enforced by
-    refinement and checked over the dense cycle. ``micp=False`` runs the incumbent engine only.
+    the best verified linkage with its gap. ``min_transmission_angle`` (radians) is aimed at by
+    the incumbent fits (plus :data:`REFINE_MARGIN`), enforced by refinement and checked over the
+    dense cycle. ``micp=False`` runs the incumbent engine only.
     ``incumbent_time`` defaults to half of ``time_limit`` (it stops early on an exact fit); it
     only stops work: the incumbent engine's budget is ``incumbent_work`` starts fitted (default
     :data:`~linkage_micp.incumbent.DEFAULT_WORK`), so that a seed gives the same answer on a fast
@@ -739,8 +750,8 @@ def synthesize(
     of the verify-and-cut loop. ``micp_options`` override fields of
     :class:`linkage_micp.model.MICPOptions`. ``constraints``: design constraints of
     :mod:`linkage_micp.constraints` (fixed centre, bounded or forbidden regions, rod lengths),
-    imposed on the MICP and on refinement as constraints and checked by verification over the
-    dense cycle. ``solutions = k`` asks for up to ``k`` verified linkages of distinct topologies
+    stated on the incumbent engine's fits (pinned parameters, penalties), imposed on the MICP and
+    on refinement as constraints and checked by verification over the dense cycle. ``solutions = k`` asks for up to ``k`` verified linkages of distinct topologies
     (isomorphic ones counted once), found by the incumbent engine and by MICP rounds with no-good
     cuts on the topologies already returned (:attr:`SynthesisResult.solutions`). ``progress(stage,
     info)`` is called at every step.
