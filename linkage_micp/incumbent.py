@@ -114,7 +114,8 @@ class Candidate:
     :func:`~linkage_micp.kinematics.trajectory_error` (dense full cycle); ``time`` is the wall
     time in seconds from the start of :func:`find_incumbents` to when this linkage was found;
     ``refined`` says whether it came out of the ``refine`` hook; ``error`` is the full
-    :class:`~linkage_micp.kinematics.TrajectoryError`.
+    :class:`~linkage_micp.kinematics.TrajectoryError`; ``required_sin`` the ``|sin|`` the search
+    asked for (:func:`find_incumbents`).
     """
 
     linkage: Linkage
@@ -126,11 +127,13 @@ class Candidate:
     time: float
     refined: bool = False
     error: TrajectoryError | None = field(default=None, compare=False, repr=False)
+    required_sin: float = field(default=0.0, compare=False, repr=False)
 
     @property
     def rank_key(self) -> tuple[bool, float, int]:
-        """Sort key: assembling first, then smaller error, then fewer nodes."""
-        return (not self.assembles, self.sum_sq, self.topology.size)
+        """Sort key: assembling with ``min_sin_angle >= required_sin`` first, then smaller error,
+        then fewer nodes."""
+        return (not (self.assembles and self.min_sin_angle >= self.required_sin), self.sum_sq, self.topology.size)
 
 
 Penalty = Callable[["FitView"], tuple[np.ndarray, "np.ndarray | None"]]
@@ -733,11 +736,12 @@ def fit_topology(
     return fits
 
 
-def _candidate(linkage: Linkage, topology: Topology, target: np.ndarray, started: float, refined: bool) -> Candidate:
+def _candidate(linkage: Linkage, topology: Topology, target: np.ndarray, started: float, refined: bool,
+               required_sin: float) -> Candidate:
     """``linkage`` exactly re-simulated against ``target`` (dense full cycle)."""
     error = trajectory_error(linkage, target)
     return Candidate(linkage, topology, error.sum_sq, error.rms_rel, error.assembles, error.min_sin_angle,
-                     time.perf_counter() - started, refined, error)
+                     time.perf_counter() - started, refined, error, required_sin)
 
 
 def _best_candidate(
@@ -748,13 +752,14 @@ def _best_candidate(
     refine: Callable[[Linkage, np.ndarray], object] | None,
     refine_top: int,
     leader: Candidate | None,
+    required_sin: float,
 ) -> Candidate | None:
     """The best of the ``evaluate`` best fits re-simulated exactly and of the ``refine`` hook's
     results on the ``refine_top`` best of those, which are refined only when the best of them
     beats ``leader`` (the best candidate so far over all topologies, or None): refinement costs
     more than a fit, and spent on every topology it would starve the search. A refinement that
     fails or raises a library error is skipped."""
-    ranked = sorted((_candidate(f.linkage, f.topology, target, started, False) for f in fits[:evaluate]),
+    ranked = sorted((_candidate(f.linkage, f.topology, target, started, False, required_sin) for f in fits[:evaluate]),
                     key=lambda c: c.rank_key)
     out = list(ranked)
     if refine is not None and ranked and (leader is None or ranked[0].rank_key < leader.rank_key):
@@ -764,7 +769,7 @@ def _best_candidate(
             except LinkageMicpError:
                 continue
             if getattr(result, "success", True):
-                out.append(_candidate(result.linkage, c.topology, target, started, True))
+                out.append(_candidate(result.linkage, c.topology, target, started, True, required_sin))
     return min(out, key=lambda c: c.rank_key, default=None)
 
 
@@ -785,6 +790,7 @@ def find_incumbents(
     tolerance: float = 1e-10,
     admit: Callable[[Topology], bool] | None = None,
     exact_needed: int = 1,
+    required_sin: float = 0.0,
     **fit_options: object,
 ) -> list[Candidate]:
     """Good linkages for ``target_unit`` over every topology of 3 to ``max_nodes`` nodes.
@@ -803,12 +809,14 @@ def find_incumbents(
     when the best of them beats every candidate found so far (unsuccessful results and library
     errors, e.g. a failed solver, are skipped). ``admit(topology)``, when given, selects the
     topologies to fit (e.g. :func:`linkage_micp.constraints.admits` of design constraints).
+    ``required_sin``: candidates whose dense-cycle ``|sin|`` falls below it (the minimum
+    transmission angle verification will ask) rank after those that meet it.
 
     The budget is counted in work: a fit starts only while fewer than ``work`` starts
     (``n_starts`` times the crank directions, summed over the fits so far) have been fitted, and
     only within ``rounds`` rounds (None: no limit but ``work``). The search also stops as soon as
-    ``exact_needed`` topologies have a candidate that assembles with ``rms_rel <= tolerance``
-    (several, when alternatives are wanted), and when ``time_budget`` seconds (wall clock,
+    ``exact_needed`` topologies have a candidate that assembles, meets ``required_sin`` and has
+    ``rms_rel <= tolerance`` (several, when alternatives are wanted), and when ``time_budget`` seconds (wall clock,
     checked before each fit) are spent: the clock only stops work, so the result depends only on
     ``seed`` and the options (each fit draws from a generator seeded with ``seed``, the round and
     the topology's position) unless the time budget cuts the search short. Returns one
@@ -838,10 +846,10 @@ def find_incumbents(
             fits = fit_topology(topologies[index], target, n_starts=starts, rng=rng, **fit_options)
             spent += starts * directions
             leader = min(best.values(), key=lambda c: c.rank_key, default=None)
-            found = _best_candidate(fits, target, started, evaluate, refine, refine_top, leader)
+            found = _best_candidate(fits, target, started, evaluate, refine, refine_top, leader, required_sin)
             if found is not None and (index not in best or found.rank_key < best[index].rank_key):
                 best[index] = found
-            if sum(c.assembles and c.rms_rel <= tolerance for c in best.values()) >= exact_needed:
+            if sum(not c.rank_key[0] and c.rms_rel <= tolerance for c in best.values()) >= exact_needed:
                 return sorted(best.values(), key=lambda c: c.rank_key)
         ranked = sorted(alive, key=lambda i: best[i].rank_key if i in best else (True, math.inf, 0))
         alive = ranked[: max(min(keep, len(ranked)), math.ceil(len(ranked) / 2))]

@@ -406,7 +406,7 @@ def _incumbents(run: _Run, budget: float, seed: int) -> None:
                             refine=functools.partial(_refine_in_user_units, run, _refiner(run, run.constraints)),
                             admit=functools.partial(admits, run.constraints),
                             exact_needed=run.settings["solutions"], work=run.settings["incumbent_work"],
-                            **_fit_options(run))
+                            required_sin=math.sin(run.settings["min_transmission_angle"]), **_fit_options(run))
     run.timed("incumbent", time.perf_counter() - start)
     run.note("incumbent", f"{len(found)} topologies fitted in {time.perf_counter() - start:.1f}s")
     alternatives = run.settings["solutions"] > 1
@@ -414,7 +414,7 @@ def _incumbents(run: _Run, budget: float, seed: int) -> None:
         linkage = run.norm.linkage_to_user(cand.linkage)
         # Only the leader was refined: refinement imposes the constraints and the angle exactly
         # on the others (the fits already aimed at both).
-        if run.constraints or (alternatives and rank > 0):
+        if run.constraints or (alternatives and rank > 0) or cand.rank_key[0]:
             linkage = _refine(run, linkage)
         run.consider(f"incumbent #{rank + 1}", linkage)
 
