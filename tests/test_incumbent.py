@@ -349,3 +349,21 @@ def test_fits_in_memory_chunks_are_the_same_fits(monkeypatch):
     monkeypatch.setattr(incumbent, "_FIT_ELEMENTS", 1)
     chunked = fit_topology(topology, target, n_starts=2, rng=np.random.default_rng(7))
     assert [f.linkage.to_dict() for f in chunked] == [f.linkage.to_dict() for f in whole]
+
+
+def test_candidates_below_the_required_angle_rank_after_those_above():
+    """A closer fit that misses the angle verification will ask ranks after one that meets it."""
+    from linkage_micp.incumbent import Candidate
+
+    topology = canonical_form(Topology.of(four_bar()))
+    close = Candidate(four_bar(), topology, 1e-6, 1e-3, True, 0.30, 0.0, required_sin=0.34)
+    clear = Candidate(four_bar(), topology, 1e-2, 1e-1, True, 0.40, 0.0, required_sin=0.34)
+    assert sorted([close, clear], key=lambda c: c.rank_key) == [clear, close]
+    assert sorted([replace_required(close), replace_required(clear)], key=lambda c: c.rank_key)[0].sum_sq == 1e-6
+
+
+def replace_required(candidate):
+    """``candidate`` asked for no angle at all."""
+    from dataclasses import replace
+
+    return replace(candidate, required_sin=0.0)
