@@ -85,6 +85,10 @@ constraints, tried in turn until no node breaks a region between samples."""
 INFEASIBILITY_TEST = 20.0
 """Seconds at most for each feasibility solve of the deletion filter over design constraints."""
 
+FIT_GRID = 36
+"""Fewest crank angles (10 degrees apart) on which the incumbent engine's fits hold a minimum
+transmission angle above the default, and regions, when the target has fewer samples."""
+
 
 @dataclass(frozen=True)
 class CandidateReport:
@@ -433,32 +437,64 @@ class _Run:
 def _refiner(run: _Run, constraints: Sequence[DesignConstraint], margin: float = 0.0
              ) -> Callable[[Linkage, np.ndarray], Any]:
     """Exact refinement with the run's minimum angle (plus margin) and ``constraints`` (regions
-    tightened by ``margin``, user units)."""
+    tightened by ``margin``, user units), never running Ipopt past the run's time limit."""
     from .constraints import refine_extra
-    from .refine import refine
+    from .refine import DEFAULT_REFINE_IPOPT_OPTIONS, refine
 
-    return functools.partial(refine, min_transmission_angle=run.settings["min_transmission_angle"] + REFINE_MARGIN,
-                             extra=refine_extra(constraints, margin) if constraints else None)
+    extra = refine_extra(constraints, margin) if constraints else None
+
+    def within_time(linkage: Linkage, target: np.ndarray) -> Any:
+        """One refinement, its Ipopt time capped by what is left of the run's time limit."""
+        seconds = max(1.0, min(float(DEFAULT_REFINE_IPOPT_OPTIONS["max_cpu_time"]), run.remaining()))
+        return refine(linkage, target, min_transmission_angle=run.settings["min_transmission_angle"] + REFINE_MARGIN,
+                      extra=extra, ipopt_options={"max_cpu_time": seconds})
+
+    return within_time
+
+
+def _refine_in_user_units(run: _Run, refine: Callable[[Linkage, np.ndarray], Any], linkage: Linkage,
+                          target_unit: np.ndarray) -> Any:
+    """The incumbent engine's refine hook: ``refine`` of ``linkage`` (normalized units) against the
+    run's target in user units, where the design constraints are stated, with the refined
+    linkage mapped back to normalized units."""
+    result = refine(run.norm.linkage_to_user(linkage), run.target)
+    return dataclasses.replace(result, linkage=run.norm.linkage_to_unit(result.linkage))
+
+
+def _fit_options(run: _Run) -> dict[str, Any]:
+    """The incumbent engine's fit options of a run: its design constraints (stated on the fits),
+    the minimum transmission angle plus :data:`REFINE_MARGIN` as the fits' ``min_sin``, and, when
+    the angle is above the default or a region is given, a fitting grid of at least
+    :data:`FIT_GRID` angles so that both hold between the samples too."""
+    angle = run.settings["min_transmission_angle"]
+    dense = angle > DEFAULT_MIN_TRANSMISSION_ANGLE or any(c.regional for c in run.constraints)
+    return dict(constraints=run.constraints, normalization=run.norm, min_sin=math.sin(angle + REFINE_MARGIN),
+                substeps=math.ceil(FIT_GRID / len(run.unit)) if dense else 1)
 
 
 def _incumbents(run: _Run, budget: float, seed: int) -> None:
-    """Stage 1: enumerated topologies (those the design constraints admit), multi-start fits,
-    exact refinement; verify the best few (``max(3, 2 k)`` for ``solutions = k``, each refined)."""
+    """Stage 1: enumerated topologies (those the design constraints admit), multi-start fits
+    shaped by the constraints and the minimum angle (:func:`_fit_options`), exact refinement
+    within ``budget`` seconds and the run's work budget; verify the best few (``max(3, 2 k)`` for
+    ``solutions = k``, each refined)."""
     from .constraints import admits
     from .incumbent import find_incumbents
 
     start = time.perf_counter()
     found = find_incumbents(run.unit, run.settings["max_nodes"], time_budget=budget, seed=seed,
-                            refine=_refiner(run, run.constraints), admit=functools.partial(admits, run.constraints),
-                            exact_needed=run.settings["solutions"], tolerance=run.settings["exact_rms_rel"])
+                            refine=functools.partial(_refine_in_user_units, run, _refiner(run, run.constraints)),
+                            admit=functools.partial(admits, run.constraints),
+                            exact_needed=run.settings["solutions"], work=run.settings["incumbent_work"],
+                            tolerance=run.settings["exact_rms_rel"],
+                            required_sin=math.sin(run.settings["min_transmission_angle"]), **_fit_options(run))
     run.timed("incumbent", time.perf_counter() - start)
     run.note("incumbent", f"{len(found)} topologies fitted in {time.perf_counter() - start:.1f}s")
     alternatives = run.settings["solutions"] > 1
     for rank, cand in enumerate(found[:max(3, 2 * run.settings["solutions"])]):
         linkage = run.norm.linkage_to_user(cand.linkage)
-        # The fits know nothing of the design constraints, and only the leader was refined
-        # (minimum transmission angle): refinement imposes both.
-        if run.constraints or (alternatives and rank > 0):
+        # Only the leader was refined: refinement imposes the constraints and the angle exactly
+        # on the others (the fits already aimed at both).
+        if run.constraints or (alternatives and rank > 0) or cand.rank_key[0]:
             linkage = _refine(run, linkage)
         run.consider(f"incumbent #{rank + 1}", linkage)
 
@@ -786,6 +822,7 @@ def synthesize(
     mip_gap: float = 1e-4,
     micp: bool = True,
     incumbent_time: float | None = None,
+    incumbent_work: int | None = None,
     cut_rounds: int = 2,
     tolerance: float = 1e-6,
     micp_options: Mapping[str, Any] | None = None,
@@ -801,15 +838,19 @@ def synthesize(
     ``max_nodes`` K bounds the nodes (motor + fixed + movable); ``pieces`` is S, the breakpoints
     of the MICP's square bounds; ``solver`` "highs" (all-linear MICP) or "scip" (native SOS and
     quadratics) or "gurobi"; ``time_limit`` (seconds) bounds the whole call: a time limit returns
-    the best verified linkage with its gap. ``min_transmission_angle`` (radians) is enforced by
-    refinement and checked over the dense cycle. ``micp=False`` runs the incumbent engine only.
-    ``incumbent_time`` defaults to half of ``time_limit`` (it stops early on an exact fit). ``weight`` (w, the cost of a node in the MICP's objective)
+    the best verified linkage with its gap. ``min_transmission_angle`` (radians) is aimed at by
+    the incumbent fits (plus :data:`REFINE_MARGIN`), enforced by refinement and checked over the
+    dense cycle. ``micp=False`` runs the incumbent engine only.
+    ``incumbent_time`` defaults to half of ``time_limit`` (it stops early on an exact fit); it
+    only stops work: the incumbent engine's budget is ``incumbent_work`` starts fitted (default
+    :data:`~linkage_micp.incumbent.DEFAULT_WORK`), so that a seed gives the same answer on a fast
+    and a loaded machine while the time is not reached. ``weight`` (w, the cost of a node in the MICP's objective)
     defaults to that of :class:`~linkage_micp.model.MICPOptions`. ``cut_rounds``: extra MICP rounds
     of the verify-and-cut loop. ``micp_options`` override fields of
     :class:`linkage_micp.model.MICPOptions`. ``constraints``: design constraints of
     :mod:`linkage_micp.constraints` (fixed centre, bounded or forbidden regions, rod lengths),
-    imposed on the MICP and on refinement as constraints and checked by verification over the
-    dense cycle. ``solutions = k`` asks for up to ``k`` verified linkages of distinct topologies
+    stated on the incumbent engine's fits (pinned parameters, penalties), imposed on the MICP and
+    on refinement as constraints and checked by verification over the dense cycle. ``solutions = k`` asks for up to ``k`` verified linkages of distinct topologies
     (isomorphic ones counted once), found by the incumbent engine and by MICP rounds with no-good
     cuts on the topologies already returned (:attr:`SynthesisResult.solutions`). ``progress(stage,
     info)`` is called at every step. ``samples``: how many of a timed target's rows the fits and
@@ -855,12 +896,13 @@ def synthesize(
         _check_solver(solver)
         size_micp_options(Normalization(1.0, (0.0, 0.0)), None, max_nodes=max_nodes, pieces=pieces, solver=solver,
                           weight=weight, **dict(micp_options or {}))   # bad options fail before any search
+    incumbent_work = _work_budget(incumbent_work)
     settings: dict[str, Any] = dict(max_nodes=int(max_nodes), pieces=int(pieces), solver=solver,
                                     time_limit=float(time_limit), min_transmission_angle=min_transmission_angle,
                                     min_transmission_angle_deg=math.degrees(min_transmission_angle),
                                     seed=seed, weight=weight, mip_gap=mip_gap, micp=micp, T=len(points) // stride,
                                     target_rows=len(points), sample_stride=stride, exact_rms_rel=exact_rms_rel)
-    settings.update(constraints=[repr(c) for c in constraints], solutions=solutions)
+    settings.update(constraints=[repr(c) for c in constraints], solutions=solutions, incumbent_work=incumbent_work)
     run = _Run(points, stride, settings, float(time_limit), progress, log, constraints)
     budget = incumbent_time if incumbent_time is not None else time_limit / (2.0 if micp else 1.0)
     interrupted = None
@@ -915,3 +957,14 @@ def _check_solver(solver: str) -> None:
             f"solver {solver!r} needs the Python package {module!r}, which is not installed; "
             f"install it or pass solver='highs' (or micp=False for the incumbent engine only)"
         )
+
+
+def _work_budget(work: int | None) -> int:
+    """``incumbent_work`` checked (None: :data:`~linkage_micp.incumbent.DEFAULT_WORK`)."""
+    from .incumbent import DEFAULT_WORK
+
+    if work is None:
+        return DEFAULT_WORK
+    if isinstance(work, bool) or not isinstance(work, int) or work < 1:
+        raise OptionsError(f"incumbent_work must be a positive integer (starts fitted), got {work!r}")
+    return work
