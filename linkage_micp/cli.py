@@ -491,8 +491,8 @@ def _export_arguments(parser: argparse.ArgumentParser) -> None:
     """``export LINKAGE.json [--format dxf|svg] [--angle DEG] [--rod-width W] --out FILE``."""
     _add_linkage(parser)
     parser.add_argument("--format", choices=("dxf", "svg"), help="drawing format (default: from the --out suffix)")
-    parser.add_argument("--angle", type=_number(), default=0.0, metavar="DEG", help="crank angle of the pose, degrees (default 0)")
-    parser.add_argument("--rod-width", type=_number(positive=True), metavar="W",
+    parser.add_argument("--angle", type=float, default=0.0, metavar="DEG", help="crank angle of the pose, degrees (default 0)")
+    parser.add_argument("--rod-width", type=float, metavar="W",
                         help="width of the slotted links, in the linkage's units (default a quarter of the shortest link)")
     parser.add_argument("--out", type=Path, required=True, metavar="FILE", help="drawing to write (.dxf or .svg)")
 
