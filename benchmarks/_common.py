@@ -1,6 +1,8 @@
 """Shared helpers of the paper-evaluation scripts (compare_methods, certificates, convergence,
 gallery_grid, synth_acceptance): the gallery, the machine, exact scoring, markdown tables, result
-files, and the runner their independent runs go through (``--workers N`` / ``--scheduler ADDR``).
+files, and the runner their independent runs go through (``--workers N`` / ``--scheduler ADDR``,
+declared by :func:`linkage_micp.cli.add_runner_arguments`; separately started workers need
+``benchmarks/`` and the repository on their ``PYTHONPATH``).
 
 Every number these scripts report is measured by them; nothing here is edited by hand. Scores are
 the exact ones of :func:`linkage_micp.verify.verify`: the linkage is re-simulated over the dense
@@ -28,7 +30,7 @@ import numpy as np
 
 from linkage_micp.linkage import Linkage
 from linkage_micp.progress import TaskProgress
-from linkage_micp.runner import Runner
+from linkage_micp.cli import add_runner_arguments, runner_of  # noqa: F401 (the scripts import it from here)
 from linkage_micp.synthesis import SynthesisResult
 from linkage_micp.target import load_target
 from linkage_micp.verify import verify
@@ -201,23 +203,12 @@ def _json_default(v: Any) -> Any:
     raise TypeError(f"cannot write {type(v).__name__} to JSON")
 
 
-def add_runner_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--workers N`` (default 1: serial, in this process) or ``--scheduler ADDR``: where the
-    script's independent runs go (:class:`linkage_micp.runner.Runner`). Separately started
-    workers need ``benchmarks/`` and the repository on their ``PYTHONPATH``."""
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=1, metavar="N",
-                       help="runs in parallel on a local Dask cluster of N worker processes (default 1: serial); "
-                            "the runs' wall-time budgets then share the machine's cores")
-    where.add_argument("--scheduler", metavar="tcp://HOST:PORT|FILE", help="the workers of a running Dask scheduler")
-
-
 def run_tasks(args: argparse.Namespace, fn: Callable[..., Any], tasks: Mapping[Any, Sequence[Any]],
               describe: Callable[[Any], str] = str) -> list[Any]:
     """``fn(*task)`` for every task (independent runs, each seeded by its arguments) through the
     runner of ``--workers``/``--scheduler``; the results in the order of ``tasks``. One progress
     line per finished run on stdout: runs done, its key and ``describe(result)``."""
-    with Runner(workers=None if args.scheduler else args.workers, scheduler=args.scheduler) as runner:
+    with runner_of(args) as runner:
         print(f"{len(tasks)} runs: {runner.describe()}", flush=True)
         with TaskProgress(len(tasks), label="runs", describe=describe, stream=sys.stdout) as progress:
             done = runner.map_ordered(functools.partial(_apply, fn), tasks, progress)

@@ -97,7 +97,7 @@ def main() -> None:
                     help="MICPOptions.anchor_cuts (default fixed); other values name their own result files")
     ap.add_argument("--render", action="store_true",
                     help="no runs: rewrite the markdown of this variant from its JSON (after a change of the tables)")
-    add_runner_arguments(ap)
+    add_runner_arguments(ap, default=1)   # serial unless asked
     args = ap.parse_args()
     default_time = 30.0 if args.quick else 600.0
     args.time = args.time or default_time

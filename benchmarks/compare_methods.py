@@ -282,7 +282,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--render", action="store_true",
                     help="no runs: rewrite the markdown of this variant from its JSON (after a change of the tables)")
-    add_runner_arguments(ap)
+    add_runner_arguments(ap, default=1)   # serial unless asked
     args = ap.parse_args()
     default_time = 20.0 if args.quick else 120.0
     args.time = args.time or default_time

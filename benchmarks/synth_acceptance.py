@@ -67,7 +67,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
-    add_runner_arguments(parser)
+    add_runner_arguments(parser, default=1)   # serial unless asked
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tasks = {f"k{k}_s{seed}": (k, seed, Path(tmp)) for k in (4, 5, 6) for seed in range(args.seeds)}

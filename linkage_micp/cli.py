@@ -46,7 +46,7 @@ import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
@@ -58,7 +58,11 @@ from .outputs import atomic_path, reserve
 from .target import load_target
 from .verify import DEFAULT_MIN_TRANSMISSION_ANGLE
 
-__all__ = ["PROG", "Subcommand", "SUBCOMMANDS", "subcommand", "build_parser", "main"]
+if TYPE_CHECKING:
+    from .runner import Runner
+
+__all__ = ["PROG", "Subcommand", "SUBCOMMANDS", "subcommand", "build_parser", "main", "add_runner_arguments",
+           "runner_of"]
 
 PROG = "linkage-micp"
 
@@ -104,6 +108,25 @@ def _integer(low: int, high: int | None = None) -> Callable[[str], int]:
         return value
 
     return parse
+
+
+def add_runner_arguments(parser: argparse.ArgumentParser, default: int | None = None) -> None:
+    """``--workers N`` or ``--scheduler ADDR`` (one or the other): where independent tasks run
+    (:class:`linkage_micp.runner.Runner`); ``default`` workers when neither is given (None: one
+    worker process per core; 1: serially, in this process, without Dask)."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_integer(1), default=default, metavar="N",
+                       help="worker processes of a local Dask cluster (1: serial, no Dask; default "
+                            f"{'one per core' if default is None else default})")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT|FILE",
+                       help="use the workers of a running Dask scheduler (its address or scheduler file)")
+
+
+def runner_of(args: argparse.Namespace) -> Runner:
+    """The :class:`~linkage_micp.runner.Runner` of :func:`add_runner_arguments`' options."""
+    from .runner import Runner
+
+    return Runner(workers=None if args.scheduler else args.workers, scheduler=args.scheduler)
 
 
 def _number(low: float = -math.inf, high: float = math.inf, *, positive: bool = False) -> Callable[[str], float]:
@@ -548,11 +571,7 @@ def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-micp", action="store_true", help="incumbent engine and refinement only")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="DIR/<target>/<settings>/ per run, DIR/summary.csv, summary.md, grid.png")
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_integer(1), metavar="N",
-                       help="worker processes of a local Dask cluster (default one per core; 1: serial, no Dask)")
-    where.add_argument("--scheduler", metavar="tcp://HOST:PORT|FILE",
-                       help="use the workers of a running Dask scheduler (its address or scheduler file)")
+    add_runner_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -593,9 +612,7 @@ def _bound_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-rod", type=_number(positive=True), default=0.1, metavar="L", help="shortest rod and crank, normalized units")
     parser.add_argument("--min-angle", type=_number(0.0, 90.0), default=math.degrees(DEFAULT_MIN_TRANSMISSION_ANGLE), metavar="DEG",
                         help="smallest transmission angle at the samples (default 5)")
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_integer(1), metavar="N", help="run on a local dask cluster of N workers")
-    where.add_argument("--scheduler", metavar="ADDRESS", help="run on this dask scheduler")
+    add_runner_arguments(parser, default=1)
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="writes DIR/bound.json")
 
 
@@ -603,12 +620,11 @@ def _bound_arguments(parser: argparse.ArgumentParser) -> None:
 def _bound(args: argparse.Namespace) -> int:
     """Write :meth:`linkage_micp.bounds.ClassBound.save`'s ``bound.json`` and print its summary."""
     from .bounds import class_bound
-    from .runner import Runner
 
     target = load_target(args.target)
     options = dict(box=args.box, min_length=args.min_rod, min_sin=math.sin(math.radians(args.min_angle)),
                    time_limit=args.time_limit, max_boxes=args.max_boxes)
-    with Runner(workers=args.workers or (None if args.scheduler else 1), scheduler=args.scheduler) as runner:
+    with runner_of(args) as runner:
         result = class_bound(target, args.max_nodes, runner=runner if runner.parallel else None, **options)
     path = result.save(args.out)
     print(f"class of <= {args.max_nodes} nodes: lower bound rms_rel {result.lower_bound_rms_rel:.4g}, best met "

@@ -109,7 +109,7 @@ class _Stream:
     done_at: float = math.inf
     error: str | None = None
     killed: bool = False
-    stalled: bool = False
+    stalled_after: float | None = None
     improved_at: float | None = None
     interrupted: KeyboardInterrupt | None = None
     returncode: int | None = None
@@ -291,7 +291,7 @@ def _watch(request_path: Path, time_limit: float, log: Callable[[str], None] | N
                 stream.killed = True
             elif not stream.killed and _stalled(stream, stall):
                 proc.kill()
-                stream.killed = stream.stalled = True
+                stream.killed, stream.stalled_after = True, stall
                 deadline = time.monotonic()
             if remaining <= -_EXIT_SECONDS:
                 break
@@ -322,7 +322,7 @@ def _watch(request_path: Path, time_limit: float, log: Callable[[str], None] | N
     return stream
 
 
-def _outcome(stream: _Stream, solver: str, time_limit: float, stall: float | None = None) -> tuple[str, str]:
+def _outcome(stream: _Stream, solver: str, time_limit: float) -> tuple[str, str]:
     """Status and message of a finished or killed worker."""
     has = stream.objective is not None
     done = stream.done
@@ -338,9 +338,9 @@ def _outcome(stream: _Stream, solver: str, time_limit: float, stall: float | Non
                 "unbounded: bound every variable, or raise time_limit"
             )
         return code, message
-    if stream.stalled:
+    if stream.stalled_after is not None:
         return "stalled", (f"stopped after neither the {solver} incumbent nor its bound improved for "
-                           f"{stall:g} s; the result is the best incumbent it reported")
+                           f"{stream.stalled_after:g} s; the result is the best incumbent it reported")
     if stream.killed:
         return (
             "time_limit" if has else "no_incumbent",
@@ -435,7 +435,7 @@ def solve(
         request_path = Path(tmp) / "request.pkl"
         request_path.write_bytes(pickle.dumps(request))
         stream = _watch(request_path, float(time_limit), _log_sink(log), stall)
-    status, message = _outcome(stream, solver, float(time_limit), stall)
+    status, message = _outcome(stream, solver, float(time_limit))
     objective = stream.objective
     if objective is not None and stream.names is not None:
         for name, value in zip(stream.names, stream.values):
