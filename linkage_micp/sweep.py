@@ -29,7 +29,6 @@ import csv
 import hashlib
 import json
 import math
-import os
 import re
 import sys
 import time
@@ -43,6 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import OptionsError
+from .outputs import atomic_path
 from .target import check_target, load_target
 
 __all__ = ["sweep", "SweepResult", "SweepRun", "load_grid", "settings_name", "run_one", "SETTINGS", "COLUMNS",
@@ -195,7 +195,8 @@ def run_one(run: SweepRun) -> dict[str, Any]:
     row = {"target": run.target, "settings": run.settings, **outcome, "wall_time": time.perf_counter() - started}
     row = {key: row[key] for key in COLUMNS}
     if row["status"] != "failed":
-        _write_atomically(Path(run.folder) / FINISHED, json.dumps({**row, "options": dict(run.options)}, indent=1))
+        with atomic_path(Path(run.folder) / FINISHED) as partial:   # readers see the whole marker or none
+            partial.write_text(json.dumps({**row, "options": dict(run.options)}, indent=1) + "\n")
     return row
 
 
@@ -222,13 +223,6 @@ def _result_row(result) -> dict[str, Any]:
         row.update(status="no_linkage",
                    message=f"no verified linkage within time_limit = {result.settings['time_limit']:g} s")
     return row
-
-
-def _write_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see the whole file or none (rename)."""
-    partial = path.with_name(path.name + ".partial")
-    partial.write_text(text + "\n")
-    os.replace(partial, path)
 
 
 def _finished(folder: Path) -> dict[str, Any] | None:
