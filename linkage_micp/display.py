@@ -48,7 +48,7 @@ def html_table(rows: Sequence[Sequence[str]], header: Sequence[str] | None = Non
     return f'<table class="linkage-micp">{head}{body}</table>'
 
 
-def _figure_andhtml_table(png: bytes | None, table: str) -> str:
+def _figure_and_table(png: bytes | None, table: str) -> str:
     """The figure (inline PNG) beside the table."""
     image = "" if png is None else (f'<img src="data:image/png;base64,{base64.b64encode(png).decode()}" '
                                     f'style="max-width:520px" alt="linkage figure"/>')
@@ -87,7 +87,7 @@ def linkage_png(linkage: Linkage) -> bytes:
 def linkage_html(linkage: Linkage) -> str:
     """The figure and the node table of ``linkage``."""
     table = html_table(node_rows(linkage), ("node", "kind", "position / parents", "rods"))
-    return _figure_andhtml_table(linkage_png(linkage), table)
+    return _figure_and_table(linkage_png(linkage), table)
 
 
 def result_png(result: SynthesisResult) -> bytes | None:
@@ -119,7 +119,7 @@ def result_html(result: SynthesisResult) -> str:
              ["gap", _number(result.gap)],
              ["candidates", str(len(result.candidates))],
              ["time (s)", ", ".join(f"{k} {v:.1f}" for k, v in result.stage_times.items())]]
-    return _figure_andhtml_table(result_png(result), html_table(rows))
+    return _figure_and_table(result_png(result), html_table(rows))
 
 
 @dataclass(frozen=True)
