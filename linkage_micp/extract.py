@@ -37,7 +37,7 @@ from linkage_micp.blocks.sectors import SectorConeData
 from linkage_micp.blocks.sos import LogSOS1Data, LogSOS2Data
 from linkage_micp.blocks.squares import SquareUpperPWLData
 from linkage_micp.errors import LinkageFormatError
-from linkage_micp.kinematics import crank_angles, simulate, trajectory_error
+from linkage_micp.kinematics import crank_angles, orientation, simulate, trajectory_error
 from linkage_micp.linkage import Linkage
 from linkage_micp.topology import validate_topology
 
@@ -287,11 +287,7 @@ def _set_orientations_and_sectors(model, positions: np.ndarray, parents: dict[in
     T = positions.shape[0]
     for i in model.orientation:
         pair = parents.get(i)
-        sign = 0
-        if pair:
-            u = positions[0, i] - positions[0, pair[0]]
-            v = positions[0, i] - positions[0, pair[1]]
-            sign = 1 if u[0] * v[1] - u[1] * v[0] >= 0 else -1
+        sign = int(orientation(positions[0, pair[0]], positions[0, pair[1]], positions[0, i])) if pair else 0
         _set(model.orientation[i], 1.0 if sign > 0 else 0.0)   # 0 for a node that is not movable
         for d in range(T):
             first = positions[d, i] - positions[d, pair[0]] if pair else np.zeros(2)

@@ -301,8 +301,11 @@ class Linkage:
 
         The motor radius and phase come from the motor node's offset from ``center``; rod
         lengths are the pose's distances; each orientation is the sign of
-        ``cross(P1 - N, P2 - N)`` at the pose (``+1`` for an exactly singular pose).
+        ``cross(P1 - N, P2 - N)`` at the pose (``+1`` for an exactly singular pose;
+        :func:`linkage_micp.kinematics.orientation`).
         """
+        from .kinematics.core import orientation, rod   # kinematics simulates Linkage: imported here
+
         pose = np.asarray(pose, dtype=float)
         count = len(kinds)
         if pose.shape != (count, 2) or len(parents) != count:
@@ -326,11 +329,9 @@ class Linkage:
                 if parents[i] is None:
                     raise LinkageFormatError(f"from_pose: movable node {names[i]!r} needs two parents")
                 p1, p2 = parents[i]
-                a, b = pose[p1] - pose[i], pose[p2] - pose[i]
-                cross = a[0] * b[1] - a[1] * b[0]
                 nodes.append(Node(names[i], MOVABLE, parents=(names[p1], names[p2]),
-                                  lengths=(float(np.hypot(*a)), float(np.hypot(*b))),
-                                  orientation=1 if cross >= 0 else -1))
+                                  lengths=(float(rod(pose[p1], pose[i])[0]), float(rod(pose[p2], pose[i])[0])),
+                                  orientation=int(orientation(pose[p1], pose[p2], pose[i]))))
         if motor is None:
             raise LinkageFormatError("from_pose: kinds must contain one 'motor'")
         return cls(motor=motor, nodes=tuple(nodes), end_effector=names[end_effector])

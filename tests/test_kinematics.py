@@ -8,7 +8,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from linkage_micp.errors import OptionsError
-from linkage_micp.kinematics import crank_angles, dyad, simulate, trajectory_error
+from linkage_micp.kinematics import (crank_angles, crank_pin, cross, dyad, dyad_derivative, orientation, rod, simulate,
+                                    trajectory_error, transmission_sine, transmission_sine_derivative)
 from linkage_micp.linkage import Linkage
 
 
@@ -99,3 +100,76 @@ def test_crank_angles():
     np.testing.assert_allclose(crank_angles(4), [0, np.pi / 2, np.pi, 3 * np.pi / 2])
     with pytest.raises(OptionsError, match="positive integer"):
         crank_angles(0)
+
+
+# ----------------------------------------------------------------- the core: signs and derivatives
+
+coordinate = st.floats(-3, 3, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(coordinate, min_size=6, max_size=6), st.sampled_from([1, -1]))
+def test_the_dyad_has_the_orientation_and_transmission_sine_it_was_built_with(xs, o):
+    """``orientation`` of the dyad's node is the ``o`` it was built with, and ``transmission_sine``
+    of the node (from the rods) equals the dyad's closed-form sine."""
+    p1, p2, n = np.reshape(xs, (3, 2))
+    r1, r2 = np.hypot(*(n - p1)), np.hypot(*(n - p2))
+    assume(min(r1, r2) > 0.1 and abs(cross(p1 - n, p2 - n)) > 1e-3 * r1 * r2)
+    node, h2, sin = dyad(p1, p2, r1, r2, o)
+    assert h2 >= 0
+    assert orientation(p1, p2, node) == o
+    assert transmission_sine(node, p1, p2, r1, r2) == pytest.approx(sin, rel=1e-6, abs=1e-9)
+    assert orientation(p1, p2, p1) == 1.0                      # flat: +1, as the format says
+
+
+def _forward_of(params: np.ndarray, o: float) -> tuple[np.ndarray, np.ndarray]:
+    """A dyad whose parents and rods are functions of ``params`` ``(8,)``; its node and sine."""
+    p1, p2, r = params[0:2], params[2:4], params[4:6]
+    node, _, sin = dyad(p1, p2, r[0], r[1], o)
+    return node, sin
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(coordinate, min_size=6, max_size=6), st.sampled_from([1, -1]))
+def test_dyad_and_sine_derivatives_match_finite_differences(xs, o):
+    p1, p2, n = np.reshape(xs, (3, 2))
+    r1, r2 = float(np.hypot(*(n - p1))), float(np.hypot(*(n - p2)))
+    assume(min(r1, r2) > 0.2 and abs(cross(p1 - n, p2 - n)) > 0.05 * r1 * r2)
+    params = np.array([*p1, *p2, r1, r2])
+    eye = np.eye(6)
+    node, sin = _forward_of(params, o)
+    d_node = dyad_derivative(node, p1, p2, np.float64(r1), np.float64(r2), eye[0:2], eye[2:4], eye[4], eye[5])
+    d_sin = transmission_sine_derivative(node, p1, p2, np.float64(r1), np.float64(r2), sin, d_node,
+                                         eye[0:2], eye[2:4], eye[4], eye[5])
+    step = 1e-7
+    for j in range(6):
+        moved_node, moved_sin = _forward_of(params + step * eye[j], o)
+        np.testing.assert_allclose(d_node[:, j], (moved_node - node) / step, atol=2e-4 * (1 + np.abs(d_node[:, j]).max()))
+        assert d_sin[j] == pytest.approx((moved_sin - sin) / step, abs=2e-4 * (1 + abs(d_sin[j])))
+
+
+def test_the_core_is_vectorized_over_samples_and_starts():
+    """The same dyads, one at a time or in a (starts, samples) block, give the same numbers."""
+    rng = np.random.default_rng(0)
+    p1, p2 = rng.normal(size=(2, 3, 5, 2))
+    r1, r2 = rng.uniform(1.0, 2.0, size=(2, 3, 5))
+    o = np.where(rng.random((3, 5)) < 0.5, 1.0, -1.0)
+    node, h2, sin = dyad(p1, p2, r1, r2, o)
+    for b in range(3):
+        for d in range(5):
+            one = dyad(p1[b, d], p2[b, d], r1[b, d], r2[b, d], o[b, d])
+            np.testing.assert_array_equal(one[0], node[b, d])
+            assert one[1] == h2[b, d] and (np.isnan(sin[b, d]) or one[2] == sin[b, d])
+    meets = h2 >= 0
+    np.testing.assert_array_equal(orientation(p1, p2, node)[meets], o[meets])
+
+
+def test_the_crank_pin_turns_about_the_centre():
+    centre, arm = np.array([1.0, 2.0]), np.array([0.5, 0.0])
+    theta = crank_angles(4)
+    pin, rotation = crank_pin(centre, arm, theta)
+    np.testing.assert_allclose(pin, [[1.5, 2.0], [1.0, 2.5], [0.5, 2.0], [1.0, 1.5]], atol=1e-15)
+    np.testing.assert_allclose(rotation[0][0], np.cos(theta))
+    length, unit = rod(pin, centre)
+    np.testing.assert_allclose(length, 0.5)
+    np.testing.assert_allclose(np.hypot(unit[:, 0], unit[:, 1]), 1.0)

@@ -1,15 +1,6 @@
-"""Forward kinematics of a dyad-built linkage, vectorized over crank angles.
-
-Each movable node ``N`` is the intersection of two circles, centred at its parents ``P1``, ``P2``
-with radii ``r1``, ``r2`` (the paper's rod lengths). With ``u = (P2 - P1)/|P2 - P1|`` and
-``perp(u) = (-u_y, u_x)``::
-
-    a = (r1^2 - r2^2 + d^2) / (2 d),   h^2 = r1^2 - a^2,   N = P1 + a u + o h perp(u)
-
-where ``o`` is the node's orientation (sign of ``cross(P1 - N, P2 - N)``, which equals ``o h d``).
-The circles meet iff ``h^2 >= 0``. The signed sine of the angle at the node is
-``cross(P1 - N, P2 - N) / (r1 r2) = o h d / (r1 r2)``; its absolute value measures the distance
-from a singular (flat, dead-centre) pose.
+"""Forward kinematics of a dyad-built linkage over crank angles: :func:`simulate` builds every
+node with :func:`~linkage_micp.kinematics.core.dyad` (Eq. dyad), and :func:`trajectory_error`
+measures a linkage against a target as ``shared/linkage-format.md`` defines it.
 """
 
 from __future__ import annotations
@@ -21,12 +12,12 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import OptionsError, TargetCurveError
-from .linkage import FIXED, MOTOR, Linkage
+from ..errors import OptionsError, TargetCurveError
+from ..linkage import FIXED, MOTOR, Linkage
+from .core import dyad
 
 __all__ = [
     "crank_angles",
-    "dyad",
     "simulate",
     "Simulation",
     "AssemblyFailure",
@@ -44,31 +35,6 @@ def crank_angles(n: int) -> np.ndarray:
     if int(n) != n or n < 1:
         raise OptionsError(f"crank_angles: the number of steps must be a positive integer, got {n!r}")
     return 2.0 * np.pi * np.arange(int(n)) / int(n)
-
-
-def dyad(
-    p1: ArrayLike, p2: ArrayLike, r1: ArrayLike, r2: ArrayLike, orientation: ArrayLike
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Circle intersection of one dyad, broadcast over leading dimensions.
-
-    Returns ``(position (..., 2), h2 (...), sin (...))``. ``h2 < 0`` where the circles do not
-    meet (also where the parents coincide); there ``position`` and ``sin`` are NaN.
-    """
-    p1, p2 = np.asarray(p1, dtype=float), np.asarray(p2, dtype=float)
-    r1, r2, o = (np.asarray(v, dtype=float) for v in (r1, r2, orientation))
-    delta = p2 - p1
-    d2 = np.einsum("...k,...k->...", delta, delta)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.sqrt(d2)
-        a = (r1 * r1 - r2 * r2 + d2) / (2.0 * d)
-        h2 = np.where(d2 > 0.0, r1 * r1 - a * a, -1.0)
-        meets = h2 >= 0.0
-        h = np.sqrt(np.where(meets, h2, np.nan))
-        u = delta / d[..., None]
-        perp = np.stack([-u[..., 1], u[..., 0]], axis=-1)
-        position = p1 + a[..., None] * u + (o * h)[..., None] * perp
-        sin = o * h * d / (r1 * r2)
-    return position, h2, sin
 
 
 @dataclass(frozen=True)
