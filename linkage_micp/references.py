@@ -7,14 +7,17 @@ demos and the benchmarks (targets traced by known linkages).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .errors import OptionsError
-from .kinematics import crank_angles, dyad, simulate
+from .kinematics import crank_angles, dyad, orientation, rod, simulate
 from .linkage import FIXED, MOTOR, MOVABLE, Linkage, Motor, Node
 from .topology import Topology, random_topology
 
-__all__ = ["four_bar", "compact_four_bar", "compact_five_node", "jansen", "watt_six_bar", "random_linkage", "JANSEN_HOLY_NUMBERS"]
+__all__ = ["four_bar", "compact_four_bar", "compact_five_node", "jansen", "watt_six_bar", "random_linkage", "random_paths",
+           "RandomPaths", "JANSEN_HOLY_NUMBERS"]
 
 JANSEN_HOLY_NUMBERS = {
     "a": 38.0, "b": 41.5, "c": 39.3, "d": 40.1, "e": 55.8, "f": 39.4, "g": 36.7,
@@ -115,48 +118,79 @@ def jansen() -> Linkage:
     return Linkage(Motor(center=(0.0, 0.0), radius=n["m"]), nodes, "foot")
 
 
-def _place_node(
-    p1: np.ndarray, p2: np.ndarray, rng: np.random.Generator, min_sin: float, tries: int
-) -> np.ndarray | None:
-    """Path ``(n, 2)`` of a new dyad on parent paths ``p1``, ``p2`` that assembles with
-    ``|sin| >= min_sin`` at every angle, from a random pose near the parents; None if ``tries``
-    random poses all fail."""
-    low = np.minimum(p1[0], p2[0]) - 1.0
-    high = np.maximum(p1[0], p2[0]) + 1.0
-    for _ in range(tries):
-        pose = rng.uniform(low, high)
-        a, b = p1[0] - pose, p2[0] - pose
-        r1, r2 = float(np.hypot(*a)), float(np.hypot(*b))
-        if min(r1, r2) < 0.05:
-            continue
-        orientation = 1.0 if a[0] * b[1] - a[1] * b[0] >= 0 else -1.0
-        path, h2, sin = dyad(p1, p2, r1, r2, orientation)
-        if np.all(h2 >= 0) and np.all(np.abs(sin) >= min_sin):
-            return path
-    return None
+@dataclass(frozen=True)
+class RandomPaths:
+    """``count`` random linkages of one topology: crank centres ``(count, 2)``, radii, phases and
+    directions ``(count,)``, and every node's path ``(count, K, n, 2)`` at the ``n`` crank angles
+    drawn for (NaN from the first node that could not be placed)."""
+
+    centre: np.ndarray
+    radius: np.ndarray
+    phase: np.ndarray
+    direction: np.ndarray
+    paths: np.ndarray
 
 
-def _random_paths(
-    topology: Topology, angles: np.ndarray, rng: np.random.Generator, min_sin: float, tries: int
-) -> tuple[Motor, np.ndarray] | None:
-    """A random motor and node paths ``(n, K, 2)`` for ``topology``, built node by node so each
-    dyad assembles over the cycle; None if a node cannot be placed."""
-    center = rng.uniform(-1.0, 1.0, size=2)
-    motor = Motor(center=(center[0], center[1]), radius=rng.uniform(0.15, 0.5),
-                  phase=rng.uniform(0.0, 2.0 * np.pi), direction=int(rng.choice((-1, 1))))
-    kinds, parents = topology.kinds, topology.parents
-    paths = np.empty((len(angles), len(kinds), 2))
-    for i, kind in enumerate(kinds):
+def _place_dyads(p1: np.ndarray, p2: np.ndarray, rng: np.random.Generator, min_sin: float, tries: int,
+                 batch: int, min_rod: float) -> np.ndarray:
+    """Paths ``(count, n, 2)`` of a new dyad on the parent paths ``p1``, ``p2`` ``(count, n, 2)``:
+    poses at the first angle drawn in the box ``[min - 1, max + 1]`` of the parents, ``batch`` per
+    linkage at a time for those not yet placed, up to ``tries``, the first kept whose rods are at
+    least ``min_rod`` long and whose dyad assembles with ``|sin| >= min_sin`` at every angle
+    (NaN where none does, as where a parent is NaN)."""
+    out = np.full(p1.shape, np.nan)
+    todo = np.arange(len(p1))
+    for _ in range(0, tries, batch):
+        if todo.size == 0:
+            break
+        q1, q2 = p1[todo, None], p2[todo, None]                               # (m, 1, n, 2)
+        low = np.minimum(q1[:, :, 0], q2[:, :, 0]) - 1.0
+        pose = low + (np.maximum(q1[:, :, 0], q2[:, :, 0]) + 1.0 - low) * rng.random((len(todo), batch, 2))
+        r1, r2 = rod(q1[:, :, 0], pose)[0], rod(q2[:, :, 0], pose)[0]
+        with np.errstate(all="ignore"):
+            path, h2, sin = dyad(q1, q2, r1[..., None], r2[..., None], orientation(q1[:, :, 0], q2[:, :, 0], pose)[..., None])
+        ok = np.all(h2 >= 0.0, axis=2) & np.all(np.abs(sin) >= min_sin, axis=2) & (np.minimum(r1, r2) >= min_rod)
+        pick = np.argmax(ok, axis=1)
+        placed = ok[np.arange(len(todo)), pick]
+        out[todo[placed]] = path[np.flatnonzero(placed), pick[placed]]
+        todo = todo[~placed]
+    return out
+
+
+def random_paths(
+    topology: Topology, angles: np.ndarray, count: int, rng: np.random.Generator, *, min_sin: float,
+    radius: tuple[float, float] = (0.15, 0.5), tries: int = 50, batch: int = 1, min_rod: float = 0.05,
+    random_direction: bool = True,
+) -> RandomPaths:
+    """``count`` random linkages of ``topology`` in a box of half-side 1 and their paths at the
+    crank ``angles``, built node by node so that each dyad assembles over ``angles``.
+
+    Crank centre and fixed pivots uniform in ``[-1, 1]^2``, crank radius uniform in ``radius``,
+    crank phase uniform, the direction +1 or -1 at random (+1 without ``random_direction``);
+    each movable node, in order, from random poses near its parents (:func:`_place_dyads`:
+    ``tries`` in batches of ``batch``, rods at least ``min_rod``, ``|sin| >= min_sin``). Drawing
+    stops at the first node no linkage could place. :func:`random_linkage` draws one linkage at a
+    time with the defaults; the incumbent engine draws its starts in bulk with its own radii and
+    one batch of tries (:func:`linkage_micp.incumbent.starts.random_linkages`).
+    """
+    angles = np.asarray(angles, dtype=float)
+    centre = rng.uniform(-1.0, 1.0, size=(count, 2))
+    radii = rng.uniform(*radius, size=count)
+    phase = rng.uniform(0.0, 2.0 * np.pi, size=count)
+    direction = rng.choice((-1, 1), size=count) if random_direction else np.ones(count, dtype=int)
+    theta = phase[:, None] + direction[:, None] * angles
+    paths = np.full((count, topology.size, len(angles), 2), np.nan)
+    for i, kind in enumerate(topology.kinds):
         if kind == MOTOR:
-            paths[:, i] = motor.position(angles)
+            paths[:, i] = centre[:, None] + radii[:, None, None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
         elif kind == FIXED:
-            paths[:, i] = rng.uniform(-1.0, 1.0, size=2)
+            paths[:, i] = rng.uniform(-1.0, 1.0, size=(count, 1, 2))
         else:
-            path = _place_node(paths[:, parents[i][0]], paths[:, parents[i][1]], rng, min_sin, tries)
-            if path is None:
-                return None
-            paths[:, i] = path
-    return motor, paths
+            p1, p2 = topology.parents[i]
+            paths[:, i] = _place_dyads(paths[:, p1], paths[:, p2], rng, min_sin, tries, batch, min_rod)
+            if np.isnan(paths[:, i, 0, 0]).all():
+                break
+    return RandomPaths(centre, radii, phase, direction, paths)
 
 
 def random_linkage(
@@ -178,11 +212,10 @@ def random_linkage(
     angles = crank_angles(steps)
     for _ in range(max_tries):
         topology = random_topology(int(n_nodes), rng)
-        drawn = _random_paths(topology, angles, rng, min_sin, tries=50)
-        if drawn is None:
+        drawn = random_paths(topology, angles, 1, rng, min_sin=min_sin)
+        if np.isnan(drawn.paths).any():
             continue
-        motor, paths = drawn
-        linkage = Linkage.from_pose(motor.center, motor.direction, paths[0], topology.kinds,
+        linkage = Linkage.from_pose(drawn.centre[0], int(drawn.direction[0]), drawn.paths[0, :, 0], topology.kinds,
                                     topology.parents, end_effector=topology.end_effector)
         check = simulate(linkage, angles)
         if check.assembles and check.min_sin_angle >= min_sin:
