@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
 from .errors import OptionsError
+from .target import check_target
 
 __all__ = ["AnchorBound", "AnchorBounds", "interval_fit", "fixed_anchor_bound", "crank_pin_bound",
            "anchor_bounds"]
@@ -229,9 +230,8 @@ def _branch_and_bound(kind: str, bounds: BoxBounds, lows: np.ndarray, highs: np.
 
 
 def _check(target_unit: ArrayLike, box: float, min_length: float) -> tuple[np.ndarray, float, float]:
-    target = np.asarray(target_unit, dtype=float)
-    if target.ndim != 2 or target.shape[1] != 2 or len(target) < 3 or not np.all(np.isfinite(target)):
-        raise OptionsError(f"anchor bounds need a finite (T, 2) target with T >= 3, got shape {target.shape}")
+    """The target (:func:`~linkage_micp.target.check_target`) and the box and minimum rod length checked."""
+    target = check_target(target_unit)
     if not (box > 0 and 0 <= min_length <= 2 * math.sqrt(2) * box):
         raise OptionsError(f"anchor bounds need box > 0 and 0 <= min_length <= 2 sqrt(2) box, got box={box!r}, "
                            f"min_length={min_length!r}")

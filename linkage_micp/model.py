@@ -66,7 +66,7 @@ from linkage_micp.blocks.rotation import CrankRotation
 from linkage_micp.blocks.sectors import SectorCone, guaranteed_angle_range
 from linkage_micp.blocks.state import NodeState
 from linkage_micp.errors import BudgetExceeded, OptionsError
-from linkage_micp.target import normalize
+from linkage_micp.target import check_target, normalize
 from linkage_micp.timing import check_timing
 from linkage_micp.topology import Topology
 
@@ -283,11 +283,8 @@ def _pinned(options: MICPOptions) -> tuple[dict[int, str], dict[int, tuple[int, 
 
 
 def _check_target(target: ArrayLike, options: MICPOptions) -> np.ndarray:
-    array = np.asarray(target, dtype=float)
-    if array.ndim != 2 or array.shape[1] != 2 or len(array) < MIN_SAMPLES:
-        raise OptionsError(f"build_model: the target must have shape (T, 2) with T >= {MIN_SAMPLES} rows "
-                           f"(samples), got shape {array.shape}; resample it with "
-                           "linkage_micp.target.resample_arc_length")
+    """``target`` checked by :func:`linkage_micp.target.check_target`, and the box checked to hold it."""
+    array = check_target(target)
     if options.box < 0.5:
         raise OptionsError(f"MICPOptions: option 'box' = {options.box} cannot hold the normalized target "
                            "(it spans [-0.5, 0.5]); use box >= 0.5 (1.5 to 2 leaves room for pivots)")

@@ -40,7 +40,7 @@ __all__ = [
 ]
 
 MIN_ROWS = 4
-"""Fewest samples of a target curve."""
+"""Fewest samples of a target curve (every engine: :func:`check_target` is the one check)."""
 
 MAX_SAMPLES = 24
 """Most samples the fits and the MICP use by default: a timed target with more rows is reduced
@@ -53,8 +53,12 @@ HEADER = ("x", "y")
 def check_target(points: ArrayLike, min_rows: int = MIN_ROWS) -> np.ndarray:
     """``points`` as a float array ``(T, 2)``, or a TargetCurveError naming the bad row.
 
-    Rejects the wrong shape, fewer than ``min_rows`` rows, non-finite values and a curve that
-    does not move (zero bounding box: every point the same, up to rounding).
+    The one target check of the library: the MICP (:func:`linkage_micp.model.build_model`), the
+    incumbent engine, the anchor bounds, refinement, the baseline and synthesis all call it.
+    Rejects the wrong shape, fewer than ``min_rows`` rows (:data:`MIN_ROWS`; a larger or smaller
+    ``min_rows`` only for point lists that are no target, e.g. a region's polygon), non-finite
+    values and a curve that does not move (zero bounding box: every point the same, up to
+    rounding).
     """
     try:
         array = np.asarray(points, dtype=float)
@@ -64,13 +68,15 @@ def check_target(points: ArrayLike, min_rows: int = MIN_ROWS) -> np.ndarray:
         raise TargetCurveError(f"a target curve has shape (T, 2), got {array.shape}; give one (x, y) row per sample")
     if len(array) < min_rows:
         raise TargetCurveError(
-            f"a target curve needs at least {min_rows} rows, got {len(array)}; sample the curve more densely"
+            f"a target curve needs at least {min_rows} rows (T >= {min_rows}), got {len(array)}; "
+            "sample the curve more densely"
         )
     bad = np.argwhere(~np.isfinite(array))
     if len(bad):
         row, col = (int(v) for v in bad[0])
         raise TargetCurveError(
-            f"row {row}, column {HEADER[col]!r} is {float(array[row, col])!r}; every coordinate must be a finite number"
+            f"target curve: row {row}, column {HEADER[col]!r} is {float(array[row, col])!r}; every coordinate "
+            "must be a finite number"
         )
     extent = float(np.max(array.max(axis=0) - array.min(axis=0)))
     if extent == 0.0 or extent <= 1e-12 * float(np.max(np.abs(array))):

@@ -11,7 +11,7 @@ import pytest
 
 from linkage_micp.anchor_bounds import anchor_bounds, crank_pin_bound, fixed_anchor_bound, interval_fit
 from linkage_micp.blocks.anchor import EndEffectorAnchorCuts
-from linkage_micp.errors import OptionsError
+from linkage_micp.errors import OptionsError, TargetCurveError
 from linkage_micp.extract import constraint_violations, set_start
 from linkage_micp.kinematics import simulate
 from linkage_micp.model import MICPOptions, build_model
@@ -117,12 +117,12 @@ def test_a_time_cap_keeps_a_valid_weaker_bound():
 
 
 def test_bad_targets_and_options_are_named():
-    with pytest.raises(OptionsError, match="T >= 3"):
-        fixed_anchor_bound(np.zeros((2, 2)))
-    with pytest.raises(OptionsError, match="finite"):
-        crank_pin_bound(np.array([[0.0, 0.0], [np.nan, 1.0], [1.0, 1.0]]))
+    with pytest.raises(TargetCurveError, match="T >= 4"):
+        fixed_anchor_bound(np.eye(3, 2))
+    with pytest.raises(TargetCurveError, match="finite"):
+        crank_pin_bound(np.array([[0.0, 0.0], [np.nan, 1.0], [1.0, 1.0], [1.0, 0.0]]))
     with pytest.raises(OptionsError, match="min_length"):
-        fixed_anchor_bound(np.eye(3, 2), box=1.0, min_length=5.0)
+        fixed_anchor_bound(np.eye(4, 2), box=1.0, min_length=5.0)
     with pytest.raises(OptionsError, match="anchor_cuts"):
         MICPOptions(anchor_cuts="some")
 

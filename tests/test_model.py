@@ -10,7 +10,7 @@ import pyomo.environ as pyo
 import pytest
 
 from linkage_micp.blocks.rod_length import RodLengthSectorsData
-from linkage_micp.errors import OptionsError
+from linkage_micp.errors import OptionsError, TargetCurveError
 from linkage_micp.extract import constraint_violations, extract_linkage, set_start
 from linkage_micp.kinematics import simulate, trajectory_error
 from linkage_micp.model import MICPOptions, build_model, model_statistics
@@ -43,7 +43,7 @@ def test_impossible_options_name_the_option(change, option):
 
 
 def test_target_and_box_are_checked():
-    with pytest.raises(OptionsError, match="T >= 4"):
+    with pytest.raises(TargetCurveError, match="T >= 4"):
         build_model(four_bar_target(3))
     with pytest.raises(OptionsError, match="box"):
         build_model(four_bar_target(6), MICPOptions(box=0.4))

@@ -12,6 +12,7 @@ from linkage_micp.errors import LinkageMicpError, OptionsError, TargetCurveError
 from linkage_micp.kinematics import simulate
 from linkage_micp.linkage import Linkage, Motor, Node
 from linkage_micp.target import (
+    MIN_ROWS,
     Normalization,
     check_target,
     load_target,
@@ -259,3 +260,58 @@ def test_exact_tolerance_follows_the_written_precision_of_the_target():
 
 
 SQUARE_POINTS = read_target(SQUARE)
+
+
+def _entry_points():
+    """Every entry point that takes a target, each called on its own."""
+    from linkage_micp.anchor_bounds import crank_pin_bound, fixed_anchor_bound
+    from linkage_micp.incumbent import find_incumbents, fit_topology
+    from linkage_micp.model import build_model
+    from linkage_micp.references import four_bar
+    from linkage_micp.topology import Topology, canonical_form
+
+    topology = canonical_form(Topology.of(four_bar()))
+    return {
+        "check_target": check_target,
+        "fit_topology": lambda t: fit_topology(topology, t),
+        "find_incumbents": lambda t: find_incumbents(t, 4),
+        "build_model": build_model,
+        "fixed_anchor_bound": fixed_anchor_bound,
+        "crank_pin_bound": crank_pin_bound,
+    }
+
+
+BAD_TARGETS = {
+    "a NaN": np.array([[0.0, 0.0], [1.0, 0.0], [1.0, np.nan], [0.0, 1.0], [0.5, 0.5]]),
+    "too few rows": np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
+    "too few distinct rows": np.ones((6, 2)),
+    "three columns": np.zeros((5, 3)),
+    "one dimension": np.arange(6.0),
+}
+
+
+@pytest.mark.parametrize("entry", sorted(_entry_points()))
+@pytest.mark.parametrize("bad", sorted(BAD_TARGETS))
+def test_every_entry_point_rejects_the_same_bad_targets_alike(entry, bad):
+    """One check (check_target): the same bad targets, the same exception class, the same message."""
+    with pytest.raises(TargetCurveError) as expected:
+        check_target(BAD_TARGETS[bad])
+    with pytest.raises(TargetCurveError) as raised:
+        _entry_points()[entry](BAD_TARGETS[bad])
+    assert str(raised.value) == str(expected.value)
+
+
+def test_every_entry_point_accepts_the_fewest_rows():
+    """T = MIN_ROWS passes the check everywhere (one minimum, not one per engine)."""
+    from linkage_micp.anchor_bounds import crank_pin_bound, fixed_anchor_bound
+    from linkage_micp.incumbent import fit_topology
+    from linkage_micp.model import MICPOptions, build_model
+    from linkage_micp.references import four_bar
+    from linkage_micp.topology import Topology, canonical_form
+
+    square = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
+    assert len(square) == MIN_ROWS
+    np.testing.assert_array_equal(check_target(square), square)
+    assert fixed_anchor_bound(square).lower >= 0 and crank_pin_bound(square).lower >= 0
+    fit_topology(canonical_form(Topology.of(four_bar())), square, n_starts=1, race=1, screen=1, max_iterations=2)
+    assert build_model(square, MICPOptions(max_nodes=4)).target_unit.shape == (MIN_ROWS, 2)
