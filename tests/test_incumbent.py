@@ -7,8 +7,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from linkage_micp.errors import OptionsError, SolverError, TargetCurveError
-from linkage_micp.incumbent import _aligned_starts, find_incumbents, fit_topology
+from linkage_micp.errors import OptionsError, SolverError
+from linkage_micp.incumbent import find_incumbents, fit_topology
+from linkage_micp.incumbent.starts import aligned_starts
 from linkage_micp.kinematics import simulate, trajectory_error
 from linkage_micp.linkage import Linkage
 from linkage_micp.references import four_bar
@@ -74,7 +75,7 @@ def test_aligned_starts_trace_the_target_shape(directions):
     to the target than the target's centroid (the best a degenerate alignment can do)."""
     target, _ = unit_target(five_node())
     topology = canonical_form(Topology.of(five_node()))
-    x, direction, _ = _aligned_starts(topology, target, 64, directions, np.random.default_rng(4))
+    x, direction, _ = aligned_starts(topology, target, 64, directions, np.random.default_rng(4))
     assert x.shape == (64, 2 + 2 * topology.size) and set(direction) <= set(directions)
     centroid = np.sum((target - target.mean(axis=0)) ** 2)
     checked = 0
@@ -137,12 +138,6 @@ def test_exact_fit_stops_the_search():
     assert len(found) < 50   # did not go on through every 5- and 6-node topology
 
 
-@pytest.mark.parametrize("bad", [np.zeros((5, 3)), np.full((6, 2), np.nan), np.zeros(4), np.ones((6, 2))])
-def test_bad_targets_raise(bad):
-    with pytest.raises(TargetCurveError, match="target"):
-        find_incumbents(bad, 4)
-
-
 def test_bad_options_raise():
     target, _ = unit_target(four_bar())
     topology = canonical_form(Topology.of(four_bar()))
@@ -182,14 +177,14 @@ def test_exact_refinement_never_makes_the_best_worse():
 
 def test_alignment_scores_match_the_direct_sums():
     """The FFT correlations equal the sums over every crank restart they replace."""
-    from linkage_micp.incumbent import _alignment_scores
+    from linkage_micp.incumbent.starts import alignment_scores
 
     rng = np.random.default_rng(5)
     u = rng.normal(size=(3, 7)) + 1j * rng.normal(size=(3, 7))
     v = rng.normal(size=7) + 1j * rng.normal(size=7)
     fixed = rng.normal(size=3) + 1j * rng.normal(size=3)
-    free, scales = _alignment_scores(u, v, (1, -1), None)
-    given, _ = _alignment_scores(u, v, (1, -1), fixed)
+    free, scales = alignment_scores(u, v, (1, -1), None)
+    given, _ = alignment_scores(u, v, (1, -1), fixed)
     d = np.arange(7)
     for b in range(3):
         for k, (o, s) in enumerate((o, s) for o in (1, -1) for s in range(7)):
@@ -258,31 +253,33 @@ def test_minimum_angle_fits_hold_it_over_the_dense_cycle():
 def test_penalty_jacobians_match_finite_differences():
     """The design constraints' penalty residuals and their exact derivatives (regions, rods)."""
     from linkage_micp.constraints import BoundedRegion, ForbiddenRegion, RodLengthLimits
-    from linkage_micp.incumbent import _Problem, _orientations, _residuals, _setup
+    from linkage_micp.incumbent.fit import _setup
+    from linkage_micp.incumbent.problem import Problem, residuals
+    from linkage_micp.incumbent.starts import orientations
 
     target, _ = unit_target(five_node())
     topology = canonical_form(Topology.of(five_node()))
     constraints = [BoundedRegion([(-0.6, -0.7), (0.6, -0.7), (0.6, 0.5), (-0.6, 0.5)]),
                    ForbiddenRegion([(-0.1, -0.1), (0.1, -0.1), (0.0, 0.15)]), RodLengthLimits(0.3, 0.6)]
     setup = _setup(topology, constraints, None)
-    problem = _Problem(topology, target, np.linspace(0, 2 * np.pi, 2 * T, endpoint=False), 2, 0.1, 0.0, 5.0,
+    problem = Problem(topology, target, np.linspace(0, 2 * np.pi, 2 * T, endpoint=False), 2, 0.1, 0.0, 5.0,
                        tuple(setup.penalties), 1.0)
     x, _ = _aligned(topology, target)
-    direction, orientation = np.ones(len(x)), _orientations(topology, x)
-    r, jac = _residuals(problem, x, direction, orientation, jacobian=True)
+    direction, orientation = np.ones(len(x)), orientations(topology, x)
+    r, jac = residuals(problem, x, direction, orientation, jacobian=True)
     penalties = slice(2 * T, r.shape[1] - x.shape[1])
     assert np.all(np.isfinite(r)) and np.any(r[:, penalties] > 0)
     step = 1e-7
     for j in range(x.shape[1]):
         shifted = x.copy()
         shifted[:, j] += step
-        numeric = (_residuals(problem, shifted, direction, orientation)[0] - r) / step
+        numeric = (residuals(problem, shifted, direction, orientation)[0] - r) / step
         np.testing.assert_allclose(jac[:, penalties, j], numeric[:, penalties], atol=1e-4)
 
 
 def _aligned(topology, target):
     """A few aligned starts that assemble (for the derivative checks)."""
-    x, direction, _ = _aligned_starts(topology, target, 64, (1,), np.random.default_rng(6))
+    x, direction, _ = aligned_starts(topology, target, 64, (1,), np.random.default_rng(6))
     return x[np.all(np.isfinite(x), axis=1)][:4], direction
 
 
@@ -290,7 +287,7 @@ def _aligned(topology, target):
 
 
 def test_work_budget_and_rounds_are_honoured(monkeypatch):
-    import linkage_micp.incumbent as incumbent
+    import linkage_micp.incumbent.engine as incumbent
 
     calls = []
     real = incumbent.fit_topology
@@ -341,12 +338,12 @@ def test_no_admitted_topology_returns_at_once():
 
 def test_fits_in_memory_chunks_are_the_same_fits(monkeypatch):
     """Fitting one start at a time (the memory bound of long targets) changes no result."""
-    import linkage_micp.incumbent as incumbent
+    import linkage_micp.incumbent.fit as fit
 
     target, _ = unit_target(five_node())
     topology = canonical_form(Topology.of(five_node()))
     whole = fit_topology(topology, target, n_starts=2, rng=np.random.default_rng(7))
-    monkeypatch.setattr(incumbent, "_FIT_ELEMENTS", 1)
+    monkeypatch.setattr(fit, "_FIT_ELEMENTS", 1)
     chunked = fit_topology(topology, target, n_starts=2, rng=np.random.default_rng(7))
     assert [f.linkage.to_dict() for f in chunked] == [f.linkage.to_dict() for f in whole]
 

@@ -1,0 +1,250 @@
+"""Fits of one topology's geometry: how design constraints state themselves on them
+(:class:`FitSetup`), the multi-start schedule of screening, racing and fitting to convergence,
+and :func:`fit_topology`, which returns the fits as linkages (module docstring of
+:mod:`linkage_micp.incumbent`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import LinkageFormatError, OptionsError
+from ..kinematics import crank_angles
+from ..linkage import FIXED, Linkage
+from ..target import Normalization, check_target
+from ..topology import Topology
+from .least_squares import levenberg_marquardt
+from .problem import Penalty, Problem, forward, residuals
+from .starts import aligned_starts, orientations
+
+if TYPE_CHECKING:
+    from ..constraints import DesignConstraint
+
+__all__ = ["Fit", "FitSetup", "fit_topology"]
+
+_FIT_ELEMENTS = 2**20
+"""Jacobian entries per node (starts times grid angles times parameters) evaluated at once
+(:func:`_fit` fits the starts in chunks of that size): bounds the memory, linear in ``T``."""
+
+
+@dataclass(frozen=True)
+class Fit:
+    """One least-squares fit of a topology's geometry (in the target's units).
+
+    ``sum_sq``: the end effector's squared error summed over the ``T`` samples, as fitted;
+    ``penalty``: the squared singularity and box penalties left at the fit;
+    ``cost = sum_sq + penalty``.
+    """
+
+    linkage: Linkage
+    topology: Topology
+    direction: int
+    sum_sq: float
+    penalty: float
+
+    @property
+    def cost(self) -> float:
+        return self.sum_sq + self.penalty
+
+
+class FitSetup:
+    """How design constraints state themselves on the incumbent engine's fits of one topology.
+
+    A constraint's :meth:`~linkage_micp.constraints.DesignConstraint.build_fit` receives one and
+    calls :meth:`pin_centre` or :meth:`pin_pivot` (fixed parameters: zero Levenberg-Marquardt step,
+    and every start is aligned onto the target about the pinned point) or :meth:`add_penalty` (a
+    residual added to the least squares). Points are in user units; ``normalization`` maps them to
+    the fit's normalized units (:meth:`unit`, ``scale``).
+    """
+
+    def __init__(self, topology: Topology, normalization: Normalization | None = None) -> None:
+        self.topology = topology
+        self.normalization = normalization or Normalization(1.0, (0.0, 0.0))
+        self.scale = self.normalization.scale
+        self.centre: np.ndarray | None = None
+        self.pivots: list[np.ndarray] = []
+        self.penalties: list[Penalty] = []
+
+    def unit(self, point: ArrayLike) -> np.ndarray:
+        """``point`` (user units) in the fit's normalized units."""
+        return self.normalization.to_unit(point)
+
+    def pin_centre(self, point: ArrayLike) -> None:
+        """The crank centre fixed at ``point`` (user units)."""
+        if self.centre is not None:
+            raise OptionsError(f"the crank centre is pinned twice ({self.normalization.to_user(self.centre)} "
+                               f"and {list(point)}); give one FixedCentre")
+        self.centre = self.unit(point)
+
+    def pin_pivot(self, point: ArrayLike) -> None:
+        """One fixed node at ``point`` (user units), a different one per pivot; each start picks
+        which fixed nodes at random."""
+        self.pivots.append(self.unit(point))
+
+    def add_penalty(self, penalty: Penalty) -> None:
+        """A residual the least squares drives to zero (see :data:`Penalty`)."""
+        self.penalties.append(penalty)
+
+
+def _setup(topology: Topology, constraints: Sequence[DesignConstraint],
+           normalization: Normalization | None) -> FitSetup:
+    """The :class:`FitSetup` of ``topology`` with every constraint stated on it."""
+    setup = FitSetup(topology, normalization)
+    for constraint in constraints:
+        constraint.build_fit(setup)
+    return setup
+
+
+@dataclass(frozen=True)
+class _Starts:
+    """Starts of one topology: parameters ``x`` ``(B, P)``, crank directions ``(B,)``, the movable
+    nodes' orientations ``(B, K)`` and the pinned parameters ``frozen`` ``(B, P)``."""
+
+    x: np.ndarray
+    direction: np.ndarray
+    orientation: np.ndarray
+    frozen: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    def take(self, rows: np.ndarray, x: np.ndarray | None = None) -> _Starts:
+        """The starts ``rows``, at the points ``x`` when given."""
+        return _Starts(self.x[rows] if x is None else x, self.direction[rows], self.orientation[rows],
+                       self.frozen[rows])
+
+
+def _fit(problem: Problem, starts: _Starts, max_iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Levenberg-Marquardt on ``starts``, in chunks of at most :data:`_FIT_ELEMENTS` Jacobian
+    entries per node (the starts are independent: chunking changes no result)."""
+
+    def residual(points: np.ndarray, rows: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        return residuals(problem, points, part.direction[rows], part.orientation[rows], jacobian)
+
+    chunk = max(1, _FIT_ELEMENTS // (2 * len(problem.angles) * starts.x.shape[1]))
+    out = []
+    for first in range(0, len(starts), chunk):
+        part = starts.take(np.arange(first, min(first + chunk, len(starts))))
+        out.append(levenberg_marquardt(residual, part.x, max_iterations, part.frozen))
+    return np.concatenate([x for x, _ in out]), np.concatenate([r for _, r in out])
+
+
+def _evaluate(problem: Problem, starts: _Starts) -> np.ndarray:
+    """The residuals of ``starts`` (no Jacobian), in chunks of at most :data:`_FIT_ELEMENTS`
+    grid coordinates per node."""
+    chunk = max(1, _FIT_ELEMENTS // (2 * len(problem.angles)))
+    return np.concatenate([residuals(problem, part.x, part.direction, part.orientation)[0]
+                           for part in (starts.take(np.arange(first, min(first + chunk, len(starts))))
+                                        for first in range(0, len(starts), chunk))])
+
+
+def _penalized(problem: Problem, starts: _Starts, max_iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Second phase: re-fit with the singularity penalty of ``problem`` the starts where a
+    penalty is active. (Penalizing singularity from the start makes the fit stall far from exact
+    solutions: the path to them often crosses near-singular poses.) Returns all points and their
+    residuals."""
+    r = _evaluate(problem, starts)
+    rows = np.flatnonzero(np.any(r[:, 2 * len(problem.target):-starts.x.shape[1]] > 0.0, axis=1))
+    x = starts.x
+    if rows.size:
+        x, r = x.copy(), r.copy()
+        x[rows], r[rows] = _fit(problem, starts.take(rows), max_iterations)
+    return x, r
+
+
+def fit_topology(
+    topology: Topology,
+    target: ArrayLike,
+    *,
+    n_starts: int = 16,
+    rng: np.random.Generator | None = None,
+    directions: Sequence[int] = (1, -1),
+    race: int = 4,
+    race_iterations: int = 10,
+    screen: int = 10,
+    max_iterations: int = 100,
+    substeps: int = 1,
+    min_sin: float = 0.1,
+    sin_weight: float = 1.0,
+    box: float = 5.0,
+    constraints: Sequence[DesignConstraint] = (),
+    normalization: Normalization | None = None,
+    penalty_weight: float = 10.0,
+) -> list[Fit]:
+    """Multi-start least-squares fits of ``topology``'s geometry to ``target`` (module docstring).
+
+    ``target`` ``(T, 2)`` should be normalized (bounding box centred, larger side 1: the soft
+    ``box`` is in those units). ``screen * race * n_starts * len(directions)`` random linkages are
+    drawn (each dyad with ``|sin| >= min_sin`` at the samples) and aligned onto the target with
+    their best crank phase and direction among ``directions`` (:func:`~linkage_micp.incumbent.starts.aligned_starts`), and the
+    ``race * n_starts * len(directions)`` with the smallest residual among those that assemble on
+    the fitting grid are kept; all of them get ``race_iterations`` Levenberg-Marquardt steps, and
+    the ``n_starts * len(directions)`` best go on for up to ``max_iterations`` steps, then a
+    second phase of ``max_iterations // 4`` steps with the singularity penalty where a penalty
+    is active.
+    ``substeps``: fitting-grid angles per target sample (assembly, singularity and the design
+    constraints' penalties are checked there). ``min_sin``, ``sin_weight``: the penalty
+    ``sin_weight * max(0, min_sin - |sin|)`` (``sin_weight=0`` turns it off). ``box``:
+    every coordinate is softly held in ``[-box, box]`` (``max(0, |x| - box)`` residuals): without
+    it, fits to curves no linkage traces exactly drift towards ever longer rods (a slider in the
+    limit) and lose precision.
+    ``constraints``: design constraints (:mod:`linkage_micp.constraints`, user units mapped to
+    the target's by ``normalization``, default the identity), each stated on the fits by its
+    ``build_fit`` (:class:`FitSetup`): pinned points are fixed parameters of every start and
+    fit, penalties join the least squares from the start, times ``penalty_weight``.
+
+    Returns the fits that assemble on the grid with a non-zero crank radius and rod lengths,
+    best (smallest ``cost``) first; the linkages are in the target's units with the topology's
+    node order (ids ``n1``, ``n2``, ...); none when the pins cannot be met (more pinned pivots
+    than fixed nodes).
+    """
+    target = check_target(target)
+    if min(n_starts, race, screen, substeps) < 1 or min(max_iterations, race_iterations) < 0:
+        raise OptionsError(
+            "fit_topology: n_starts, race, screen, substeps must be >= 1 and max_iterations, race_iterations "
+            f">= 0, got {n_starts}, {race}, {screen}, {substeps}, {max_iterations}, {race_iterations}"
+        )
+    if not directions or any(d not in (1, -1) for d in directions):
+        raise OptionsError(f"fit_topology: directions must be a non-empty list of 1 and -1, got {directions!r}")
+    rng = np.random.default_rng() if rng is None else rng
+    setup = _setup(topology, constraints, normalization)
+    if len(setup.pivots) > topology.kinds.count(FIXED):
+        return []
+    problem = Problem(topology, target, crank_angles(len(target) * substeps), substeps, min_sin, 0.0, box,
+                       tuple(setup.penalties), penalty_weight)
+    x, direction, frozen = aligned_starts(topology, target, screen * race * n_starts * len(directions),
+                                           directions, rng, setup, min_sin)
+    starts = _Starts(x, direction, orientations(topology, x), frozen)
+    cost = np.sum(_evaluate(problem, starts) ** 2, axis=1)
+    best = np.argsort(np.where(np.isfinite(cost), cost, np.inf))[: race * n_starts * len(directions)]
+    starts = starts.take(best[np.isfinite(cost[best])])
+    if len(starts) == 0:
+        return []
+    x, r = _fit(problem, starts, race_iterations)
+    keep = np.argsort(np.sum(r * r, axis=1))[: n_starts * len(directions)]
+    starts = starts.take(keep, x[keep])
+    x, r = _fit(problem, starts, max_iterations)
+    if sin_weight > 0:
+        x, r = _penalized(replace(problem, sin_weight=sin_weight), starts.take(np.arange(len(x)), x),
+                          max_iterations // 4)
+    sum_sq = np.sum(r[:, : 2 * len(target)] ** 2, axis=1)
+    penalty = np.sum(r[:, 2 * len(target):] ** 2, axis=1)
+    fits = []
+    for s in np.argsort(sum_sq + penalty):
+        if not np.isfinite(sum_sq[s] + penalty[s]):
+            continue
+        direction = starts.direction[s : s + 1]
+        paths, *_ = forward(problem, x[s : s + 1], direction, starts.orientation[s : s + 1], problem.angles, False)
+        pose = np.stack([p[0, 0] for p in paths])
+        try:
+            linkage = Linkage.from_pose(x[s, :2], int(direction[0]), pose, topology.kinds, topology.parents,
+                                        end_effector=topology.end_effector)
+        except LinkageFormatError:   # a collapsed crank or rod (length 0) is no linkage
+            continue
+        fits.append(Fit(linkage, topology, int(direction[0]), float(sum_sq[s]), float(penalty[s])))
+    return fits

@@ -1,0 +1,208 @@
+"""The least-squares problem of one topology's geometry: parameters, forward kinematics with
+exact derivatives, and the residual vector (the objective of Eq. NLP and its softened
+constraints).
+
+Parameters ``x`` ``(B, P)``, ``P = 2 + 2K``: the crank centre ``c``, then every node's position at
+crank angle 0 (the motor node's fixes the crank radius and phase, the rod lengths follow from
+the pose). The crank angles at which the linkage is evaluated are an explicit argument of
+:func:`forward` and :func:`residuals` (the problem's fitting grid by default), so that a caller
+may give each start its own angles. Every formula (crank pin, dyad, transmission sine, their
+derivatives) is :mod:`linkage_micp.kinematics.core`'s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kinematics import crank_pin, dyad, dyad_derivative, rod, transmission_sine_derivative
+from ..linkage import FIXED, MOTOR, MOVABLE
+from ..topology import Topology
+
+__all__ = ["Penalty", "FitView", "Problem", "rod_length", "forward", "view", "residuals"]
+
+Penalty = Callable[["FitView"], tuple[np.ndarray, "np.ndarray | None"]]
+"""A design constraint's penalty on a fit: ``penalty(view)`` returns residuals ``(B, m)``, zero
+where the constraint holds, and (when ``view.jacobian``) their derivatives ``(B, m, P)`` with
+respect to the fit's parameters (normalized units; :func:`~linkage_micp.incumbent.hinge` builds
+both)."""
+
+
+@dataclass(frozen=True)
+class FitView:
+    """What a design constraint's :data:`Penalty` sees of ``B`` linkages of one topology in a fit
+    (normalized units, ``P = 2 + 2K`` parameters: the crank centre, then the pose at angle 0).
+
+    ``centre`` ``(B, 2)``; ``paths[i]`` node ``i``'s positions ``(B, G, 2)`` on the fitting grid of
+    ``G`` crank angles (``(B, 1, 2)`` for a fixed node); ``lengths`` ``(B, 1 + 2M)`` the crank
+    radius, then both rods of every movable node in node order. With ``jacobian`` the ``d_``
+    fields hold their derivatives (one more axis of length ``P``), else they are None.
+    """
+
+    topology: Topology
+    centre: np.ndarray
+    paths: list[np.ndarray]
+    lengths: np.ndarray
+    jacobian: bool
+    d_centre: np.ndarray | None
+    d_paths: list[np.ndarray] | None
+    d_lengths: np.ndarray | None
+
+    def nodes(self, end_effector: bool) -> list[int]:
+        """Indices of the nodes (the end effector's only when ``end_effector``)."""
+        return [i for i in range(self.topology.size) if end_effector or i != self.topology.end_effector]
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A topology and target prepared for the vectorized residual: the samples are every
+    ``substeps``-th angle of the fitting grid ``angles``."""
+
+    topology: Topology
+    target: np.ndarray          # (T, 2)
+    angles: np.ndarray          # (T * substeps,) fitting grid; every substeps-th is a sample
+    substeps: int
+    min_sin: float
+    sin_weight: float
+    box: float
+    penalties: tuple[Penalty, ...] = ()
+    penalty_weight: float = 0.0
+
+
+def rod_length(x: np.ndarray, i: int, j: int, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """Distance ``(B,)`` between nodes ``i`` and ``j`` in the poses ``x`` (``j = -1``: the crank
+    centre) and, with ``jacobian``, its derivative ``(B, P)``: ``+-(N_i - N_j) / |N_i - N_j|``."""
+    a, b = 2 + 2 * i, 2 + 2 * j
+    length, unit = rod(x[:, a:a + 2], x[:, b:b + 2])
+    if not jacobian:
+        return length, None
+    d = np.zeros_like(x)
+    d[:, a:a + 2] += unit
+    d[:, b:b + 2] -= unit
+    return length, d
+
+
+def _motor(x: np.ndarray, i: int, theta: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """The motor node ``i`` turned by ``theta`` ``(B, G)`` about the crank centre (Eq. rotation)
+    and its derivative ``(B, G, 2, P)``: the rotation with respect to the node's pose, ``I - R``
+    with respect to the centre."""
+    col = 2 + 2 * i
+    centre = x[:, None, 0:2]
+    path, rotation = crank_pin(centre, x[:, None, col:col + 2] - centre, theta)
+    if not jacobian:
+        return path, None
+    d = np.zeros((*theta.shape, 2, x.shape[1]))
+    for k in range(2):
+        for j in range(2):
+            d[:, :, k, col + j] = rotation[k][j]
+            d[:, :, k, j] = (k == j) - rotation[k][j]
+    return path, d
+
+
+def _fixed(x: np.ndarray, i: int, shape: tuple[int, ...], jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """The fixed node ``i`` broadcast to ``shape`` ``(B, G, 2)`` and its derivative ``(B, 1, 2, P)``."""
+    col = 2 + 2 * i
+    path = np.broadcast_to(x[:, None, col:col + 2], shape)
+    if not jacobian:
+        return path, None
+    d = np.zeros((len(x), 1, 2, x.shape[1]))
+    d[:, :, 0, col] = d[:, :, 1, col + 1] = 1.0
+    return path, d
+
+
+def forward(problem: Problem, x: np.ndarray, direction: np.ndarray, orientation: np.ndarray,
+            angles: np.ndarray, jacobian: bool
+            ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """Forward kinematics and (with ``jacobian``) its derivatives, for ``B`` parameter vectors.
+
+    ``x`` ``(B, 2 + 2K)`` is the crank centre, then the pose at angle 0; ``direction`` ``(B,)``
+    the crank directions; ``orientation`` ``(B, K)`` the movable nodes' orientations; ``angles``
+    the ``G`` crank angles ``(G,)`` (or ``(B, G)``, one row per start) at which to evaluate.
+    Returns the node paths ``(B, G, 2)``, the dyad sines ``(B, G)``, and their derivatives
+    ``(B, G, 2, P)`` and ``(B, G, P)`` with respect to ``x`` (empty lists without ``jacobian``;
+    the sines' only when ``problem.sin_weight``). The motor node turns about the centre,
+    ``c + R(direction t) (N_m(0) - c)`` (the crank of the format); each movable node is the dyad
+    of its parents with the pose's rod lengths (NaN where the circles do not meet), differentiated
+    by :func:`~linkage_micp.kinematics.dyad_derivative`.
+    """
+    topology = problem.topology
+    theta = np.broadcast_to(direction[:, None] * angles, (len(x), np.shape(angles)[-1]))
+    paths: list[np.ndarray] = []
+    sines: list[np.ndarray] = []
+    d_paths: list[np.ndarray] = []
+    d_sines: list[np.ndarray] = []
+    for i, kind in enumerate(topology.kinds):
+        if kind == MOTOR:
+            path, d = _motor(x, i, theta, jacobian)
+        elif kind == FIXED:
+            path, d = _fixed(x, i, paths[0].shape, jacobian)
+        else:
+            p1, p2 = topology.parents[i]
+            (r1, dr1), (r2, dr2) = (rod_length(x, i, p, jacobian) for p in (p1, p2))
+            r1, r2 = r1[:, None], r2[:, None]
+            path, _, sin = dyad(paths[p1], paths[p2], r1, r2, orientation[:, i, None])
+            sines.append(sin)
+            d = None
+            if jacobian:
+                dr1, dr2 = dr1[:, None, :], dr2[:, None, :]
+                d = dyad_derivative(path, paths[p1], paths[p2], r1, r2, d_paths[p1], d_paths[p2], dr1, dr2)
+                if problem.sin_weight:
+                    d_sines.append(transmission_sine_derivative(path, paths[p1], paths[p2], r1, r2, sin, d,
+                                                                d_paths[p1], d_paths[p2], dr1, dr2))
+        paths.append(path)
+        if jacobian:
+            d_paths.append(d)
+    return paths, sines, d_paths, d_sines
+
+
+def view(topology: Topology, x: np.ndarray, paths: list[np.ndarray], d_paths: list[np.ndarray],
+         jacobian: bool) -> FitView:
+    """The :class:`FitView` of the poses ``x`` and their paths from :func:`forward`."""
+    lengths = [rod_length(x, topology.kinds.index(MOTOR), -1, jacobian)]
+    lengths += [rod_length(x, i, p, jacobian) for i in range(topology.size) if topology.kinds[i] == MOVABLE
+                for p in topology.parents[i]]
+    paths = [p[:, :1] if kind == FIXED else p for p, kind in zip(paths, topology.kinds)]
+    d_centre = None
+    if jacobian:
+        d_centre = np.zeros((len(x), 2, x.shape[1]))
+        d_centre[:, 0, 0] = d_centre[:, 1, 1] = 1.0
+    return FitView(topology, x[:, :2], paths, np.stack([v for v, _ in lengths], axis=1), jacobian, d_centre,
+                   d_paths if jacobian else None,
+                   np.stack([d for _, d in lengths], axis=1) if jacobian else None)
+
+
+@np.errstate(all="ignore")
+def residuals(problem: Problem, x: np.ndarray, direction: np.ndarray, orientation: np.ndarray,
+              jacobian: bool = False, angles: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Residual vectors ``(B, m)`` — end-effector errors at the samples, then the design
+    constraints' penalties (times ``penalty_weight``), then (when
+    ``sin_weight`` is not 0) the singularity penalties on the fitting grid, then the box
+    penalties ``max(0, |x_j| - box)`` of the parameters — and, with
+    ``jacobian``, their derivatives ``(B, m, P)``. ``angles``: the fitting grid's crank angles
+    (``(G,)`` or ``(B, G)``, every ``substeps``-th a sample; default ``problem.angles``). NaN rows
+    do not assemble (floating-point warnings are silenced: NaN marks them)."""
+    angles = problem.angles if angles is None else angles
+    paths, sines, d_paths, d_sines = forward(problem, x, direction, orientation, angles, jacobian)
+    ee, step = problem.topology.end_effector, problem.substeps
+    parts = [(paths[ee][:, ::step] - problem.target).reshape(len(x), -1)]
+    d_parts = [d_paths[ee][:, ::step].reshape(len(x), -1, x.shape[1])] if jacobian else []
+    if problem.penalties:
+        seen = view(problem.topology, x, paths, d_paths, jacobian)
+        for penalty in problem.penalties:
+            value, d_value = penalty(seen)
+            parts.append(problem.penalty_weight * value)
+            if jacobian:
+                d_parts.append(problem.penalty_weight * d_value)
+    if problem.sin_weight:
+        parts += [problem.sin_weight * np.maximum(0.0, problem.min_sin - np.abs(s)) for s in sines]
+    parts.append(np.maximum(0.0, np.abs(x) - problem.box))
+    r = np.concatenate(parts, axis=1)
+    if not jacobian:
+        return r, None
+    if problem.sin_weight:
+        d_parts += [np.where((np.abs(s) < problem.min_sin)[..., None], -problem.sin_weight * np.sign(s)[..., None] * ds,
+                             0.0) for s, ds in zip(sines, d_sines)]
+    d_parts.append(np.where(np.abs(x) > problem.box, np.sign(x), 0.0)[:, :, None] * np.eye(x.shape[1]))
+    return r, np.concatenate(d_parts, axis=1)
