@@ -8,25 +8,10 @@ with them and measures its trajectory error. Every name of both is importable fr
 
 from __future__ import annotations
 
+from . import core, simulation
 from .core import (cross, crank_pin, dyad, dyad_derivative, orientation, rod, transmission_sine,
                    transmission_sine_derivative)
 from .simulation import (DENSE_STEPS, AssemblyFailure, Simulation, TrajectoryError, crank_angles, simulate,
                          trajectory_error)
 
-__all__ = [
-    "crank_angles",
-    "dyad",
-    "simulate",
-    "Simulation",
-    "AssemblyFailure",
-    "trajectory_error",
-    "TrajectoryError",
-    "DENSE_STEPS",
-    "cross",
-    "orientation",
-    "rod",
-    "dyad_derivative",
-    "transmission_sine",
-    "transmission_sine_derivative",
-    "crank_pin",
-]
+__all__ = [*simulation.__all__, *core.__all__]
