@@ -16,7 +16,7 @@ from linkage_micp.kinematics import crank_angles, simulate, trajectory_error
 from linkage_micp.linkage import Linkage
 from linkage_micp.model import MICPOptions, build_model
 from linkage_micp.references import (JANSEN_HOLY_NUMBERS, compact_five_node, four_bar, jansen, random_linkage,
-                                     watt_six_bar)
+                                     random_paths, watt_six_bar)
 from linkage_micp.target import normalize
 from linkage_micp.topology import Topology, validate_topology
 from linkage_micp.verify import verify
@@ -130,6 +130,44 @@ def test_random_linkage_is_reproducible_from_its_seed():
 def test_random_linkage_honours_a_stricter_margin():
     linkage = random_linkage(5, np.random.default_rng(3), min_sin=0.4)
     assert simulate(linkage, 720).min_sin_angle >= 0.4
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), batch=st.sampled_from([1, 3, 8]), direction=st.booleans())
+def test_random_paths_in_bulk_are_linkages_that_keep_their_margins(seed, batch, direction):
+    """Every linkage ``random_paths`` places is the linkage its pose at angle 0 describes: its
+    simulation retraces the drawn paths, with the wanted margin and rod length."""
+    rng = np.random.default_rng(seed)
+    topology = Topology.of(jansen())
+    angles = crank_angles(36)
+    drawn = random_paths(topology, angles, 16, rng, min_sin=0.1, tries=8, batch=batch, min_rod=0.05,
+                         random_direction=direction)
+    assert drawn.paths.shape == (16, topology.size, 36, 2)
+    assert set(np.unique(drawn.direction)) <= ({-1, 1} if direction else {1})
+    for row in np.flatnonzero(~np.isnan(drawn.paths).any(axis=(1, 2, 3))):
+        linkage = Linkage.from_pose(drawn.centre[row], int(drawn.direction[row]), drawn.paths[row, :, 0],
+                                    topology.kinds, topology.parents, end_effector=topology.end_effector)
+        assert linkage.motor.radius == pytest.approx(drawn.radius[row])
+        sim = simulate(linkage, angles)
+        np.testing.assert_allclose(sim.positions, drawn.paths[row].transpose(1, 0, 2), atol=1e-9)
+        assert sim.min_sin_angle >= 0.1
+        assert min(min(n.lengths) for n in linkage.nodes if n.lengths) >= 0.05
+
+
+def test_the_incumbent_starts_keep_their_own_crank_radii_and_direction():
+    """The incumbent engine draws from the same generator with its wider crank radii, turning +1."""
+    from linkage_micp.incumbent.starts import START_RADIUS, random_linkages
+
+    topology = Topology.of(four_bar())
+    centre, paths = random_linkages(topology, 12, 256, np.random.default_rng(4), min_sin=0.2)
+    radius = np.hypot(*(paths[:, 0, 0] - centre).T)
+    assert START_RADIUS[0] <= radius.min() and radius.max() <= START_RADIUS[1]
+    assert radius.min() < 0.15 and radius.max() > 0.5              # wider than random_linkage's [0.15, 0.5]
+    turn = np.angle((paths[:, 0, 1, 0] - centre[:, 0]) + 1j * (paths[:, 0, 1, 1] - centre[:, 1]))
+    start = np.angle((paths[:, 0, 0, 0] - centre[:, 0]) + 1j * (paths[:, 0, 0, 1] - centre[:, 1]))
+    np.testing.assert_allclose(np.mod(turn - start, 2 * np.pi), 2 * np.pi / 12)
+    placed = ~np.isnan(paths).any(axis=(1, 2, 3))
+    assert placed.sum() > 128
 
 
 @pytest.mark.parametrize("kwargs, match", [

@@ -1,8 +1,8 @@
 """The mechanism's formulas, once: the dyad, its orientation sign, its transmission sine, the
 crank pin, and their derivatives, vectorized over any leading axes (samples, starts, tries).
 
-Every engine calls these (simulation, the incumbent engine's Levenberg-Marquardt, extraction of
-a MICP answer, random reference linkages, :meth:`Linkage.from_pose`); none re-derives them.
+Simulation, the incumbent engine's Levenberg-Marquardt, the extraction of a MICP answer, the
+random reference linkages and :meth:`Linkage.from_pose` call these rather than re-deriving them.
 Pure numpy: no import of the rest of the library.
 
 Each movable node ``N`` is the intersection of two circles (Eq. dyad), centred at its parents
@@ -126,7 +126,11 @@ def transmission_sine_derivative(node: np.ndarray, p1: np.ndarray, p2: np.ndarra
     return d_det / (r1 * r2)[..., None] - sine[..., None] * d_log_r
 
 
-def crank_pin(centre: np.ndarray, arm: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, tuple]:
+Rotation = tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""A 2x2 rotation matrix as rows of arrays (one matrix per crank angle)."""
+
+
+def crank_pin(centre: np.ndarray, arm: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, Rotation]:
     """The motor node turned by ``theta`` about the crank centre (Eq. rotation):
     ``c + R(theta) arm``, ``arm = N_m(0) - c``; ``centre``, ``arm`` ``(..., 2)`` broadcast against
     ``theta`` ``(...)``. Returns the positions ``(..., 2)`` and the rotation ``R(theta)`` as
