@@ -277,6 +277,31 @@ def test_penalty_jacobians_match_finite_differences():
         np.testing.assert_allclose(jac[:, penalties, j], numeric[:, penalties], atol=1e-4)
 
 
+def test_the_crank_angles_are_an_argument_of_the_residuals():
+    """The fit's kinematics at any crank angles, one row of angles per start, is the linkage's."""
+    from linkage_micp.incumbent.problem import Problem, forward, residuals
+    from linkage_micp.incumbent.starts import orientations
+
+    target, _ = unit_target(five_node())
+    topology = canonical_form(Topology.of(five_node()))
+    problem = Problem(topology, target, np.linspace(0, 2 * np.pi, T, endpoint=False), 1, 0.1, 1.0, 5.0)
+    x, direction = _aligned(topology, target)
+    direction = direction[: len(x)]
+    orientation = orientations(topology, x)
+    default = residuals(problem, x, direction, orientation, True)
+    given = residuals(problem, x, direction, orientation, True, angles=np.tile(problem.angles, (len(x), 1)))
+    np.testing.assert_array_equal(default[0], given[0])
+    np.testing.assert_array_equal(default[1], given[1])
+    angles = np.random.default_rng(3).uniform(0, 2 * np.pi, size=(len(x), 7))
+    paths, *_ = forward(problem, x, direction, orientation, angles, False)
+    for b in range(len(x)):
+        pose = x[b, 2:].reshape(-1, 2)
+        linkage = Linkage.from_pose(x[b, :2], int(direction[b]), pose, topology.kinds, topology.parents,
+                                    end_effector=topology.end_effector)
+        np.testing.assert_allclose(paths[topology.end_effector][b], simulate(linkage, angles[b]).end_effector_path,
+                                   atol=1e-9)
+
+
 def _aligned(topology, target):
     """A few aligned starts that assemble (for the derivative checks)."""
     x, direction, _ = aligned_starts(topology, target, 64, (1,), np.random.default_rng(6))
