@@ -148,7 +148,8 @@ def _place_dyads(p1: np.ndarray, p2: np.ndarray, rng: np.random.Generator, min_s
         pose = low + (np.maximum(q1[:, :, 0], q2[:, :, 0]) + 1.0 - low) * rng.random((len(todo), batch, 2))
         r1, r2 = rod(q1[:, :, 0], pose)[0], rod(q2[:, :, 0], pose)[0]
         with np.errstate(all="ignore"):
-            path, h2, sin = dyad(q1, q2, r1[..., None], r2[..., None], orientation(q1[:, :, 0], q2[:, :, 0], pose)[..., None])
+            sign = orientation(q1[:, :, 0], q2[:, :, 0], pose)
+            path, h2, sin = dyad(q1, q2, r1[..., None], r2[..., None], sign[..., None])
         ok = np.all(h2 >= 0.0, axis=2) & np.all(np.abs(sin) >= min_sin, axis=2) & (np.minimum(r1, r2) >= min_rod)
         pick = np.argmax(ok, axis=1)
         placed = ok[np.arange(len(todo)), pick]

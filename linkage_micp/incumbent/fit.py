@@ -181,9 +181,10 @@ def fit_topology(
     ``target`` ``(T, 2)`` should be normalized (bounding box centred, larger side 1: the soft
     ``box`` is in those units). ``screen * race * n_starts * len(directions)`` random linkages are
     drawn (each dyad with ``|sin| >= min_sin`` at the samples) and aligned onto the target with
-    their best crank phase and direction among ``directions`` (:func:`~linkage_micp.incumbent.starts.aligned_starts`), and the
-    ``race * n_starts * len(directions)`` with the smallest residual among those that assemble on
-    the fitting grid are kept; all of them get ``race_iterations`` Levenberg-Marquardt steps, and
+    their best crank phase and direction among ``directions``
+    (:func:`~linkage_micp.incumbent.starts.aligned_starts`), and the
+    ``race * n_starts * len(directions)`` with the smallest residual among those that assemble
+    on the fitting grid are kept; all of them get ``race_iterations`` Levenberg-Marquardt steps, and
     the ``n_starts * len(directions)`` best go on for up to ``max_iterations`` steps, then a
     second phase of ``max_iterations // 4`` steps with the singularity penalty where a penalty
     is active.
