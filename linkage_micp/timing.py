@@ -43,7 +43,8 @@ from .kinematics import DENSE_STEPS, AssemblyFailure, Simulation, simulate
 from .linkage import Linkage
 from .target import MAX_SAMPLES, MIN_ROWS, check_target, resample_arc_length
 
-__all__ = ["TIMINGS", "check_timing", "ordered_target", "untimed_samples", "match_timing", "MatchedTiming"]
+__all__ = ["TIMINGS", "check_timing", "ordered_target", "untimed_samples", "match_timing", "MatchedTiming",
+           "ordered_sum_sq"]
 
 TIMINGS = ("timed", "free")
 """``"timed"``: row ``d`` at crank angle ``2*pi*d/T`` (the default); ``"free"``: ordered rows."""
@@ -379,3 +380,16 @@ def match_timing(linkage: Linkage, target: ArrayLike, *, closed: bool = True, de
     min_sin = 0.0 if failure else min(full.min_sin_angle, samples.min_sin_angle)
     return MatchedTiming(angles, errors, sum_sq, rms, rms_rel, nearest_rms_rel, order_holds, proven, chamfer,
                          hausdorff, closed, failure is None, min_sin, failure)
+
+
+def ordered_sum_sq(path: ArrayLike, target: ArrayLike) -> float:
+    """The ordered error of a closed dense ``path`` ``(n, 2)`` (equal crank steps of one turn)
+    against the ordered ``target`` ``(T, 2)``: the smallest ``sum_d |path_{k_d} - target_d|^2``
+    over steps ``k_0 <= ... <= k_{T-1} < k_0 + n`` (cyclically), steps 1 and 2 of the module
+    docstring without the polish, so the grid optimum that :func:`match_timing` starts from.
+    NaN points of ``path`` (poses that do not assemble) are never matched: infinite when no
+    ordered assignment avoids them. For callers that simulate the path themselves, e.g. the
+    annealing baseline over its check steps."""
+    cost = _costs(np.asarray(path, dtype=float), np.asarray(target, dtype=float))
+    steps, _ = _dense_match(cost)
+    return float(np.sum(cost[np.arange(len(cost)), steps % cost.shape[1]]))

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from linkage_micp.errors import OptionsError, TargetCurveError
 from linkage_micp.kinematics import simulate, trajectory_error
 from linkage_micp.linkage import Linkage, Motor, Node
-from linkage_micp.timing import check_timing, match_timing, ordered_target, untimed_samples
+from linkage_micp.timing import check_timing, match_timing, ordered_sum_sq, ordered_target, untimed_samples
 
 
 def four_bar(direction: int = 1, rocker=(3.6, 3.0)) -> Linkage:
@@ -192,3 +192,30 @@ def test_bad_options_say_what_to_change():
         untimed_samples([[0, 0], [1, 0], [1, 1], [0, 1]], 2)
     with pytest.raises(OptionsError, match="dense must be an integer"):
         match_timing(four_bar(), simulate(four_bar(), 8).end_effector_path, dense=10)
+
+
+def _brute_ordered_sum_sq(path: np.ndarray, target: np.ndarray) -> float:
+    """Every non-decreasing assignment within one turn, from every start: the definition."""
+    from itertools import combinations_with_replacement
+
+    n, best = len(path), math.inf
+    for first in range(n):
+        for rest in combinations_with_replacement(range(first, first + n), len(target) - 1):
+            steps = np.array((first, *rest)) % n
+            best = min(best, float(np.sum((path[steps] - target) ** 2)))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_ordered_sum_sq_is_the_best_ordered_assignment_on_the_grid(seed):
+    rng = np.random.default_rng(seed)
+    path = simulate(four_bar(), 24).end_effector_path
+    target = path[rng.choice(24, 5, replace=False)] + rng.normal(0.0, 0.05, (5, 2))   # any order
+    assert ordered_sum_sq(path, target) == pytest.approx(_brute_ordered_sum_sq(path, target), rel=1e-12)
+    in_order = path[np.sort(rng.choice(24, 5, replace=False))]
+    assert ordered_sum_sq(path, np.roll(in_order, 2, axis=0)) == pytest.approx(0.0, abs=1e-24)
+    broken = path.copy()
+    broken[3] = np.nan                                   # a pose that does not assemble is never matched
+    assert ordered_sum_sq(broken, path[[3, 8, 12, 20]]) == pytest.approx(
+        _brute_ordered_sum_sq(np.delete(path, 3, axis=0), path[[3, 8, 12, 20]]), rel=1e-12)
+    assert ordered_sum_sq(np.full_like(path, np.nan), path[:4]) == math.inf
