@@ -18,6 +18,7 @@ from linkage_micp.kinematics import simulate, trajectory_error
 from linkage_micp.linkage import Linkage
 from linkage_micp.references import four_bar, jansen
 from linkage_micp.target import load_target
+from linkage_micp.timing import ordered_sum_sq
 from linkage_micp.topology import validate_topology
 from linkage_micp.verify import verify
 
@@ -163,3 +164,54 @@ def test_gallery_targets_match_the_manifest_and_random_ones_are_traced_exactly()
         if "linkage" in entry:
             check = verify(Linkage.load(GALLERY / entry["linkage"]), target)
             assert check.valid and check.error.rms_rel < 1e-12, entry["name"]
+
+
+def test_the_timed_run_of_a_seed_is_the_one_before_the_shared_kinematics(four_bar_target):
+    # measured with the baseline's own copy of the dyad (before it used linkage_micp.kinematics.dyad)
+    result = simulated_annealing(four_bar_target, max_nodes=5, samples=4000, seed=1)
+    assert (result.samples, result.proposals, result.accepted) == (4000, 3842, 1114)
+    assert result.error.rms_rel == pytest.approx(0.09237137548799926, rel=1e-9)
+    assert result.timing == "timed" and "timing" not in result.to_dict()
+    assert result.verification.timing == "timed" and result.verification.error.rms_rel == result.error.rms_rel
+
+
+@pytest.fixture(scope="module")
+def uneven_four_bar_target() -> np.ndarray:
+    """The four-bar sampled at uneven crank angles, in user units: exact only with free timing."""
+    angles = 0.4 + np.sort(np.random.default_rng(11).uniform(0.0, 2 * math.pi, 14))
+    return 20.0 * simulate(four_bar(), angles).end_effector_path + np.array([300.0, 75.0])
+
+
+def test_free_timing_scores_the_ordered_error_over_the_check_steps(uneven_four_bar_target):
+    target = uneven_four_bar_target
+    accepted = []
+    result = simulated_annealing(target, max_nodes=5, samples=400, seed=2, timing="free",
+                                 on_accept=lambda samples, linkage, rms_rel: accepted.append((linkage, rms_rel)))
+    assert len(accepted) > 20
+    side = float(np.max(target.max(axis=0) - target.min(axis=0)))
+    for linkage, rms_rel in accepted[::5]:
+        path = simulate(linkage, CHECK_STEPS).end_effector_path
+        assert rms_rel == pytest.approx(math.sqrt(ordered_sum_sq(path, target) / len(target)) / side, rel=1e-6)
+    assert result.timing == "free" and result.verification.timing == "free"
+    assert result.verification.valid and result.error.rms_rel == result.verification.error.rms_rel
+    assert result.error.rms_rel <= result.history[-1, 1] * (1 + 1e-9)   # the dense grid holds the check steps
+    doc = result.to_dict()
+    assert doc["timing"] == "free" and doc["verification"]["chamfer"] == result.verification.chamfer
+
+
+def test_free_timing_scores_the_true_linkage_near_zero_where_timed_scoring_does_not(uneven_four_bar_target):
+    exact = four_bar().transformed(20.0, (300.0, 75.0))
+    free = simulated_annealing(uneven_four_bar_target, max_nodes=4, samples=200, seed=0, initial=exact,
+                               timing="free", t_start=1e-9, t_end=1e-9)
+    timed = simulated_annealing(uneven_four_bar_target, max_nodes=4, samples=200, seed=0, initial=exact,
+                                t_start=1e-9, t_end=1e-9)
+    assert free.history[0, 1] < 2e-3 < 0.05 < timed.history[0, 1]    # the start's energy, at 1 degree steps
+    assert free.error.rms_rel <= free.history[0, 1] and free.verification.matched.order_holds
+    assert timed.error.rms_rel > 0.05
+
+
+def test_free_timing_rejects_a_target_without_four_distinct_points():
+    with pytest.raises(TargetCurveError, match="4 distinct points"):
+        simulated_annealing([[0, 0], [1, 0], [1, 0], [0, 1], [0, 0]], samples=10, timing="free")
+    with pytest.raises(OptionsError, match="timing must be one of"):
+        simulated_annealing(simulate(four_bar(), 12).end_effector_path, samples=10, timing="loose")
