@@ -11,10 +11,11 @@ import numpy as np
 import pyomo.environ as pyo
 import pytest
 
-import linkage_micp.solve as solve_mod
 from linkage_micp._solver_worker import Reporter
 from linkage_micp.errors import OptionsError, SolverUnavailableError
 from linkage_micp.solve import SolveResult, solve
+
+solve_mod = importlib.import_module("linkage_micp.solve")   # the module; linkage_micp.solve is the function
 
 HAS = {name: importlib.util.find_spec(mod) is not None for name, mod in solve_mod._MODULES.items()}
 BOTH = [
