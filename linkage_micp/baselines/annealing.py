@@ -46,7 +46,9 @@ class AnnealingResult:
     search is checked at ``check_steps`` crank angles; ``error`` re-checks the best on the dense
     cycle of :data:`linkage_micp.kinematics.DENSE_STEPS` angles. ``verification`` is the best's
     :func:`~linkage_micp.verify.verify` under ``timing``; with ``timing="free"`` ``error`` is its
-    error at the matched angles and ``verification.matched`` has the angles and shape distances.
+    error at the matched angles and ``verification.matched`` has the angles and shape distances,
+    while ``history`` (and ``on_accept``) give the search's energy, the ordered error over the
+    ``check_steps`` (:func:`~linkage_micp.timing.ordered_sum_sq`).
     """
 
     linkage: Linkage
