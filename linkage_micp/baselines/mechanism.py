@@ -19,16 +19,7 @@ from ..linkage import FIXED, MOTOR, MOVABLE, Linkage, Motor, Node
 from ..timing import ordered_sum_sq
 from ..topology import Topology
 
-__all__ = ["Mechanism", "CheckAngles", "trace", "energy", "orientation_sign"]
-
-
-def orientation_sign(node: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> float:
-    """The orientation of a node at ``node`` on parents at ``p1``, ``p2``: the sign of
-    ``cross(P1 - N, P2 - N)`` (``shared/linkage-format.md``), ``+1`` for a singular pose.
-
-    Temporary home: the kinematics core is to hold the one orientation formula (issue #12)."""
-    a, b = p1 - node, p2 - node
-    return 1.0 if a[0] * b[1] - a[1] * b[0] >= 0 else -1.0
+__all__ = ["Mechanism", "CheckAngles", "trace", "energy"]
 
 
 @dataclass(frozen=True)

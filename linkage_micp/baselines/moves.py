@@ -13,8 +13,9 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..kinematics import orientation as orientation_of
 from ..linkage import FIXED, MOVABLE
-from .mechanism import Mechanism, orientation_sign
+from .mechanism import Mechanism
 
 __all__ = ["GEOMETRIC_MOVES", "MIN_ROD", "propose", "pose_at_zero"]
 
@@ -133,7 +134,7 @@ def _move_add(m: Mechanism, pose: np.ndarray, rng: np.random.Generator, step: fl
     r1, r2 = (float(np.hypot(*(pose[p] - new))) for p in parents)
     if min(r1, r2) < MIN_ROD:
         return None
-    orientation = orientation_sign(new, pose[parents[0]], pose[parents[1]])
+    orientation = float(orientation_of(pose[parents[0]], pose[parents[1]], new))
     return _append_node(m, MOVABLE, new, parents, (r1, r2), orientation)
 
 
