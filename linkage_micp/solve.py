@@ -5,7 +5,7 @@ and is generic over any Pyomo ``ConcreteModel``:
 
 1. the model is written to a CPLEX LP file with symbolic labels (Pyomo's LP writer keeps SOS1/SOS2
    sets and quadratic terms, which SCIP and Gurobi read; HiGHS accepts only linear models);
-2. a child process (``_solver_worker.py``) reads the file into the solver's own API, streams every
+2. a child process (``linkage_micp.solvers``) reads the file into the solver's own API, streams every
    improving incumbent, dual-bound improvements and the solver log back through a pipe;
 3. the parent kills the child at ``time_limit`` plus a grace margin (SCIP was measured overrunning
    a 120 s limit to 250 s), keeps the best incumbent streamed so far, and loads the incumbent's
@@ -56,7 +56,7 @@ STATUSES = ("optimal", "time_limit", "stalled", "no_incumbent", "infeasible", "u
 """Values of :attr:`SolveResult.status`."""
 
 _MODULES = {"highs": "highspy", "scip": "pyscipopt", "gurobi": "gurobipy"}
-_WORKER = Path(__file__).with_name("_solver_worker.py")
+_WORKER = Path(__file__).with_name("solvers") / "__main__.py"
 _LOG_TAIL = 40
 _EXIT_SECONDS = 5.0
 """Seconds a child may take to exit after its last message (or after being killed)."""
@@ -116,7 +116,7 @@ class _Stream:
     log_tail: deque = field(default_factory=lambda: deque(maxlen=_LOG_TAIL))
 
     def receive(self, message: tuple) -> None:
-        """Apply one message of the worker protocol (see ``_solver_worker``)."""
+        """Apply one message of the worker protocol (see ``linkage_micp.solvers.worker``)."""
         kind = message[0]
         if kind == "columns":
             self.names = message[1]

@@ -12,7 +12,7 @@ import pyomo.environ as pyo
 import pytest
 
 import linkage_micp.solve as solve_mod
-from linkage_micp._solver_worker import Reporter
+from linkage_micp.solvers import Reporter
 from linkage_micp.errors import OptionsError, SolverUnavailableError
 from linkage_micp.solve import SolveResult, solve
 
