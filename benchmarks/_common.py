@@ -1,8 +1,13 @@
-"""Shared helpers of the paper-evaluation scripts (compare_methods, certificates, convergence,
-gallery_grid, synth_acceptance): the gallery, the machine, exact scoring, markdown tables, result
-files, and the runner their independent runs go through (``--workers N`` / ``--scheduler ADDR``,
-declared by :func:`linkage_micp.cli.add_runner_arguments`; separately started workers need
-``benchmarks/`` and the repository on their ``PYTHONPATH``).
+"""Shared helpers of every benchmark script: the gallery, the machine, exact scoring, markdown
+tables, result files, the ``--timing`` option, and the runner their independent runs go through
+(``--workers N`` / ``--scheduler ADDR``, declared by :func:`linkage_micp.cli.add_runner_arguments`;
+separately started workers need ``benchmarks/`` and the repository on their ``PYTHONPATH``).
+
+Results go to ``benchmarks/results/<script>/<variant>.{md,json,png}`` (:func:`result_paths`,
+:func:`figure_path`) and the linkages a script saves to
+``benchmarks/results/<script>/linkages/<variant>/`` (:func:`linkage_dir`). A variant is named by
+:func:`variant`: ``quick`` or ``full``, then the time limit and the targets when they differ from
+the defaults, then the script's own options (``full_120s_teardrop-kidney_anchor_all``).
 
 Every number these scripts report is measured by them; nothing here is edited by hand. Scores are
 the exact ones of :func:`linkage_micp.verify.verify`: the linkage is re-simulated over the dense
@@ -164,17 +169,57 @@ def variant(quick: bool, time_limit: float, default_time: float, targets: Sequen
     return name
 
 
+TIMINGS = ("timed", "free")
+"""Values of :func:`add_timing_argument`'s ``--timing``."""
+
+
+def add_timing_argument(parser: argparse.ArgumentParser) -> None:
+    """``--timing {timed,free}`` (default ``timed``), shared by the scripts that synthesize:
+    ``timed``, row ``d`` of a target is due at crank angle ``2*pi*d/T`` (``shared/linkage-format.md``);
+    ``free``, the rows are an ordered path and the crank angles that fit best are searched too
+    (``docs/timing.md``). Scripts hand ``args.timing`` to the synthesis and name the variant with a
+    ``_free`` suffix when it is not the default."""
+    parser.add_argument("--timing", choices=TIMINGS, default="timed",
+                        help="timed (default): row d at crank angle 2*pi*d/T; free: ordered rows, at the "
+                             "crank angles that fit best (docs/timing.md)")
+
+
 def command(script: str, argv: Sequence[str]) -> str:
     """The command line that produced a result, for its table."""
     return " ".join(["python", f"benchmarks/{script}", *argv])
 
 
+def result_dir(stem: str) -> Path:
+    """``benchmarks/results/<stem>/``, the folder of script ``stem``'s results (created)."""
+    folder = RESULTS / stem
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
 def result_paths(stem: str, name: str) -> tuple[Path, Path]:
-    """``(markdown, json)`` paths under ``benchmarks/results/`` for one script and variant ``name``
-    (the ``full`` variant has no suffix)."""
-    base = stem if name == "full" else f"{stem}_{name}"
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    return RESULTS / f"{base}.md", RESULTS / f"{base}.json"
+    """``(markdown, json)``: ``benchmarks/results/<stem>/<name>.{md,json}`` for script ``stem``
+    and variant ``name``."""
+    folder = result_dir(stem)
+    return folder / f"{name}.md", folder / f"{name}.json"
+
+
+def figure_path(stem: str, name: str, suffix: str = "") -> Path:
+    """``benchmarks/results/<stem>/<name><suffix>.png``, the figure of variant ``name`` (``suffix``
+    tells several figures of one variant apart, e.g. ``_pipeline``)."""
+    return result_dir(stem) / f"{name}{suffix}.png"
+
+
+def linkage_dir(stem: str, name: str) -> Path:
+    """``benchmarks/results/<stem>/linkages/<name>/``, where variant ``name`` saves its linkages
+    (``linkage-micp/1`` JSON; created)."""
+    folder = result_dir(stem) / "linkages" / name
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def relative(path: Path) -> str:
+    """``path`` relative to ``benchmarks/``, as result files store the paths of other results."""
+    return path.resolve().relative_to(BENCH).as_posix()
 
 
 def render_results(stem: str, name: str, args: Any, markdown: Callable[..., list[str]]) -> None:

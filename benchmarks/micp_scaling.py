@@ -29,9 +29,9 @@ Usage::
     python benchmarks/micp_scaling.py --full     # the grid plus the 10-minute no-start runs
     python benchmarks/micp_scaling.py --diagnose # why five_node at (5, 10, 9) is slow, ~12 min
 
-Writes ``benchmarks/results/micp_scaling.{md,json,png}`` (the markdown names the grid),
-``micp_scaling_no_start.*`` for ``--no-start`` and ``micp_scaling_diagnose.{md,json}`` for
-``--diagnose``: the five-node target at (5, 10, 9) restricted to 3 used nodes, to 4, and to the
+Writes ``benchmarks/results/micp_scaling/<grid>.{md,json,png}``, ``<grid>`` one of ``quick``,
+``full``, ``no_start`` (for ``--no-start``), and ``diagnose.{md,json}`` for ``--diagnose``: the
+five-node target at (5, 10, 9) restricted to 3 used nodes, to 4, and to the
 four-bar-with-coupler-point topology, each with the objective cut off at the start's (5 w), so
 that ``infeasible`` proves that no such mechanism beats the start (:data:`DIAGNOSE`).
 """
@@ -51,7 +51,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pyomo.environ as pyo  # noqa: E402
 
-from _common import RESULTS, command, finish_machine, machine, machine_line, score, table, write_results  # noqa: E402
+from _common import command, figure_path, finish_machine, machine, machine_line, score, table, write_results  # noqa: E402
 from linkage_micp.extract import extract_linkage, set_start  # noqa: E402
 from linkage_micp.kinematics import simulate  # noqa: E402
 from linkage_micp.model import MICPOptions, build_model, model_statistics  # noqa: E402
@@ -139,7 +139,7 @@ DIAGNOSE_COLUMNS = ("subproblem", "nodes", "binaries", "constraints", "cutoff", 
 
 
 def diagnose(argv: list[str], threads: int) -> None:
-    """Run :data:`DIAGNOSE` and write ``micp_scaling_diagnose.{md,json}``."""
+    """Run :data:`DIAGNOSE` and write ``micp_scaling/diagnose.{md,json}``."""
     info = machine()
     rows = []
     for name, nodes, pins, time_limit in DIAGNOSE:
@@ -251,8 +251,8 @@ def main(argv: list[str]) -> None:
         rows.append(measure(run, args.threads, args.scip_sos))
         print({k: rows[-1][k] for k in COLUMNS}, flush=True)
     info = finish_machine(info)
-    figure = f"{STEM}.png" if name != "no_start" else f"{STEM}_{name}.png"
-    draw(rows, RESULTS / figure)
+    figure = figure_path(STEM, name)
+    draw(rows, figure)
     markdown = [f"# MICP scaling ({name.replace('_', '-')} grid)", "",
                 f"`{command('micp_scaling.py', argv)}`", "", machine_line(info), "",
                 "Times in seconds; `wall_s` is the solve's wall time (to the proven optimum when status is "
@@ -260,8 +260,8 @@ def main(argv: list[str]) -> None:
                 "error of the extracted linkage (verify, dense cycle), `first_incumbent_s` the solver's first "
                 "incumbent (the MIP start when one was given and accepted).", "",
                 *table(COLUMNS, ([r[k] for k in COLUMNS] for r in rows)), "",
-                f"![time against K, log2 S and T]({figure})"]
-    write_results(STEM, "no_start" if name == "no_start" else "full", markdown, {"machine": info, "rows": rows})
+                f"![time against K, log2 S and T]({figure.name})"]
+    write_results(STEM, name, markdown, {"machine": info, "rows": rows})
 
 
 if __name__ == "__main__":
