@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import importlib.util
 import json
 import math
 import os
@@ -167,6 +168,31 @@ def variant(quick: bool, time_limit: float, default_time: float, targets: Sequen
     if targets:
         name += "_" + ("-".join(targets) if len(targets) <= 3 else f"{len(targets)}targets")
     return name
+
+
+def option_suffix(**options: tuple[Any, Any]) -> str:
+    """``_<option><value>`` for each ``option=(value, default)`` whose value is not its default, to
+    append to a variant name (``variant(...) + option_suffix(seeds=(args.seeds, 5))``): a true flag
+    is its name alone, a list its items joined by ``-``."""
+    return "".join(_option(key, value) for key, (value, default) in options.items() if value != default)
+
+
+def _option(key: str, value: Any) -> str:
+    """One part of :func:`option_suffix`."""
+    if value is True:
+        return f"_{key}"
+    if isinstance(value, (list, tuple)):
+        return f"_{key}" + "-".join(map(str, value))
+    return f"_{key}{value:g}" if isinstance(value, float) else f"_{key}{value}"
+
+
+def tests_module(name: str) -> Any:
+    """The test-suite module ``tests/<name>.py`` (e.g. the independent simulator), imported by path
+    so that ``tests/`` does not go onto ``sys.path``."""
+    spec = importlib.util.spec_from_file_location(f"tests_{name}", BENCH.parent / "tests" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 TIMINGS = ("timed", "free")

@@ -18,7 +18,7 @@ Usage::
     python benchmarks/certificates.py             # the whole gallery, 600 s each
     python benchmarks/certificates.py --workers 2 # the targets two at a time (linkage_micp.runner)
 
-Writes ``benchmarks/results/certificates[_<variant>].{md,json}`` (variants as in ``compare_methods.py``).
+Writes ``benchmarks/results/certificates/<variant>.{md,json}`` (variants as in ``compare_methods.py``).
 """
 
 from __future__ import annotations

@@ -4,7 +4,8 @@ Runs :func:`linkage_micp.bounds.class_bound` with the box and minimum rod length
 ``synthesis.size_micp_options`` gives the five-node start at K = 5, on: the four-bar topology of
 ``compact_five_node`` (T = 10) in the MICP's angle class (``|sin| >= sin(2 pi / M)``) with the
 cutoff ``w = 1e-4``; the class K <= 4 with 5 degree transmission angles on the same target and on
-the gallery's heart and ellipse. Prints one JSON line per run.
+the gallery's heart and ellipse. Prints one JSON line per run and writes them all to
+``benchmarks/results/class_bounds/full.{md,json}`` (``full_seconds<S>`` for another time per run).
 
 Usage::
 
@@ -16,8 +17,8 @@ from __future__ import annotations
 import json
 import math
 import sys
-from pathlib import Path
 
+from _common import TARGETS, command, finish_machine, machine, machine_line, option_suffix, table, write_results
 from linkage_micp.bounds import class_bound
 from linkage_micp.enumeration import enumerate_topologies
 from linkage_micp.kinematics import simulate
@@ -25,7 +26,7 @@ from linkage_micp.references import compact_five_node
 from linkage_micp.synthesis import size_micp_options
 from linkage_micp.target import load_target, normalize
 
-TARGETS = Path(__file__).parent / "targets"
+COLUMNS = ("lower_bound", "lower_bound_rms_rel", "best_sum_sq", "best_rms_rel", "complete", "boxes", "seconds")
 
 
 def main(argv: list[str]) -> None:
@@ -37,13 +38,18 @@ def main(argv: list[str]) -> None:
             ("five_node K<=4, 5 deg", five, 4, None, five_degrees),
             ("heart K<=4, 5 deg", load_target(TARGETS / "heart.csv"), 4, None, five_degrees),
             ("ellipse K<=4, 5 deg", load_target(TARGETS / "ellipse.csv"), 4, None, five_degrees)]
+    info, rows = machine(), []
     for name, target, topologies, cutoff, min_sin in runs:
         result = class_bound(target, topologies, box=options.box, min_length=options.min_length, min_sin=min_sin,
                              cutoff=cutoff, time_limit=limit)
         record = result.to_dict()
-        print(json.dumps({"run": name, **{k: record[k] for k in ("lower_bound", "lower_bound_rms_rel", "best_sum_sq",
-                                                                 "best_rms_rel", "complete", "boxes", "seconds")}}),
-              flush=True)
+        rows.append({"run": name, **{k: record[k] for k in COLUMNS}})
+        print(json.dumps(rows[-1]), flush=True)
+    info = finish_machine(info)
+    lines = [f"# Class bounds ({limit:g} s per run)", "", machine_line(info), "",
+             f"Command: `{command('class_bounds.py', argv)}`", "",
+             *table(["run", *COLUMNS], [list(r.values()) for r in rows])]
+    write_results("class_bounds", "full" + option_suffix(seconds=(limit, 120.0)), lines, {"machine": info, "rows": rows})
 
 
 if __name__ == "__main__":

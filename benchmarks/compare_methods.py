@@ -25,8 +25,8 @@ Usage::
     python benchmarks/compare_methods.py --quick --render   # rewrite the tables from the JSON
     python benchmarks/compare_methods.py --workers 2        # (target, method) runs two at a time
 
-Writes ``benchmarks/results/compare_methods[_<variant>].{md,json}`` and every answer as a
-``linkage-micp/1`` JSON under ``benchmarks/results/linkages/<variant>/<target>_<method>.json``
+Writes ``benchmarks/results/compare_methods/<variant>.{md,json}`` and every answer as a
+``linkage-micp/1`` JSON under ``benchmarks/results/compare_methods/linkages/<variant>/<target>_<method>.json``
 (read by ``gallery_grid.py``). The variant is ``quick`` or ``full`` (no suffix), suffixed by
 ``--time`` and ``--targets`` when given (e.g. ``full_20s``), so no run overwrites another's.
 """
@@ -41,9 +41,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from _common import (BENCH, QUICK_TARGETS, RESULTS, GalleryTarget, add_runner_arguments, command, finish_machine,
-                     fmt, gallery, machine, machine_line, micp_rounds, render_results, run_tasks, score, table,
-                     timed, variant, write_results)
+from _common import (QUICK_TARGETS, GalleryTarget, add_runner_arguments, command, finish_machine, fmt, gallery,
+                     linkage_dir, machine, machine_line, micp_rounds, relative, render_results, run_tasks, score,
+                     table, timed, variant, write_results)
 from linkage_micp.baselines import simulated_annealing
 from linkage_micp.kinematics import crank_angles, dyad
 from linkage_micp.linkage import Linkage, Motor, Node
@@ -265,13 +265,13 @@ def progress_line(run: tuple[Linkage | None, dict]) -> str:
 
 
 def save_linkage(linkage: Linkage | None, name: str, target: str, method: str) -> str | None:
-    """Write one answer under ``results/linkages/<name>/``; its path relative to ``benchmarks/``."""
+    """Write one answer under ``results/compare_methods/linkages/<name>/``; its path relative to
+    ``benchmarks/``."""
     if linkage is None:
         return None
-    path = RESULTS / "linkages" / name / f"{target}_{method}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = linkage_dir("compare_methods", name) / f"{target}_{method}.json"
     linkage.save(path)
-    return str(path.relative_to(BENCH))
+    return relative(path)
 
 
 def main() -> None:

@@ -30,8 +30,8 @@ Usage::
     python benchmarks/constraints_gallery.py                   # four_bar, ellipse, teardrop (~10 min)
     python benchmarks/constraints_gallery.py --quick --render  # redraw figure and table from the JSON
 
-Writes ``benchmarks/results/constraints_gallery[_<variant>].{md,json,png}`` and every answer as a
-``linkage-micp/1`` JSON under ``benchmarks/results/linkages/constraints/<variant>/``
+Writes ``benchmarks/results/constraints_gallery/<variant>.{md,json,png}`` and every answer as a
+``linkage-micp/1`` JSON under ``benchmarks/results/constraints_gallery/linkages/<variant>/``
 (``<target>_<case>.json``; when no verified linkage is returned, the best rejected candidate as
 ``<target>_<case>_rejected.json``, drawn in the figure with its rejection).
 """
@@ -50,8 +50,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from _common import (BENCH, RESULTS, GalleryTarget, command, finish_machine, fmt, gallery,  # noqa: E402
-                     machine, machine_line, result_paths, table, timed, variant, write_results)
+from _common import (BENCH, GalleryTarget, command, figure_path, finish_machine, fmt, gallery,  # noqa: E402
+                     linkage_dir, machine, machine_line, relative, result_paths, table, timed, variant,
+                     write_results)
 from linkage_micp.constraints import BoundedRegion, DesignConstraint, FixedCentre, ForbiddenRegion  # noqa: E402
 from linkage_micp.kinematics import DENSE_STEPS, simulate  # noqa: E402
 from linkage_micp.linkage import Linkage  # noqa: E402
@@ -148,11 +149,11 @@ def constraint_check(linkage: Linkage, spec: dict[str, Any] | None, side: float)
 
 # -- the runs ---------------------------------------------------------------------------------
 def save_linkage(linkage: Linkage, name: str, target: str, case: str, suffix: str = "") -> str:
-    """Write one linkage under ``results/linkages/constraints/<name>/``; path relative to ``benchmarks/``."""
-    path = RESULTS / "linkages" / "constraints" / name / f"{target}_{case.replace(' ', '_')}{suffix}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write one linkage under ``results/constraints_gallery/linkages/<name>/``; path relative to
+    ``benchmarks/``."""
+    path = linkage_dir(STEM, name) / f"{target}_{case.replace(' ', '_')}{suffix}.json"
     linkage.save(path)
-    return str(path.relative_to(BENCH))
+    return relative(path)
 
 
 def run_case(g: GalleryTarget, case: str, spec: dict[str, Any] | None, args: argparse.Namespace,
@@ -304,7 +305,7 @@ def markdown(data: dict[str, Any]) -> list[str]:
     rows = data["rows"]
     lines = [f"### Design constraints (Fig. 8; {data['time']:g} s per synthesis, HiGHS, seed {data['seed']})", "",
              machine_line(data["machine"]), "", f"Command: `{data['command']}`", "",
-             f"Figure: `{STEM}{'' if data['variant'] == 'full' else '_' + data['variant']}.png`", ""]
+             f"Figure: `{figure_path(STEM, data['variant']).name}`", ""]
     lines += table(["target", "case", "constraint", "nodes", "rms_rel", "valid", "check (dense)",
                     "unconstrained answer against it", "wall (s)", "load (1 min) at start", "MICP rounds"],
                    [[r["target"], r["case"], describe(r["spec"]), r["nodes"], r["rms_rel"],
@@ -338,14 +339,14 @@ def main() -> None:
     ap.add_argument("--render", action="store_true", help="no runs: redraw figure and table from the JSON")
     args = ap.parse_args()
     name = variant(args.quick, args.time, 60.0, args.targets)
-    md, raw = result_paths(STEM, name)
-    png = md.with_suffix(".png")
+    raw = result_paths(STEM, name)[1]
+    png = figure_path(STEM, name)
     if args.render:
         data = json.loads(raw.read_text())
         write_results(STEM, name, markdown(data), data)
         figure(data, png)
         return
-    for stale in (RESULTS / "linkages" / "constraints" / name).glob("*.json"):  # a case may now return nothing
+    for stale in linkage_dir(STEM, name).glob("*.json"):  # a case may now return nothing
         stale.unlink()
     info = machine()
     rows = [r for g in gallery(args.targets or (QUICK if args.quick else FULL)) for r in run_target(g, args, name)]

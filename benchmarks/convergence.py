@@ -13,7 +13,7 @@ Usage::
     python benchmarks/convergence.py --quick      # 3 targets, 30 s each
     python benchmarks/convergence.py              # 3 targets, 600 s each
 
-Writes ``benchmarks/results/convergence[_<variant>].{png,json,md}`` (variants as in
+Writes ``benchmarks/results/convergence/<variant>.{png,json,md}`` (variants as in
 ``compare_methods.py``). The MICP's incumbent is drawn with its *relaxed* objective (the MICP's own
 terms, piecewise-linear rod lengths), which can lie below the verified answer's exact objective.
 """
@@ -29,8 +29,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from _common import (command, finish_machine, fmt, gallery, machine, machine_line, micp_rounds,  # noqa: E402
-                     result_paths, score, table, timed, variant, write_results)
+from _common import (command, figure_path, finish_machine, fmt, gallery, machine, machine_line,  # noqa: E402
+                     micp_rounds, score, table, timed, variant, write_results)
 from linkage_micp.synthesis import synthesize  # noqa: E402
 
 RUNS = ("four_bar", "random5_1", "teardrop")
@@ -115,7 +115,7 @@ def main() -> None:
               f"{row['wall']:.1f} s", flush=True)
         rows.append(row)
     info = finish_machine(info)
-    png = result_paths("convergence", name)[0].with_suffix(".png")
+    png = figure_path("convergence", name)
     draw(rows, png, f"MICP convergence, HiGHS, {args.time:g} s per run "
                     f"(incumbent stage {args.incumbent_time:g} s), load {info['load_at_start']}")
     lines = [f"# MICP convergence ({args.time:g} s per run, incumbent stage {args.incumbent_time:g} s)", "",

@@ -26,7 +26,7 @@ Usage::
 
     python benchmarks/fourbar_certificate.py        # about 14 minutes on 2 cores
 
-Writes ``benchmarks/results/fourbar_certificate.{md,json}``.
+Writes ``benchmarks/results/fourbar_certificate/full.{md,json}``.
 """
 
 from __future__ import annotations

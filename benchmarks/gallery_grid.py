@@ -1,7 +1,7 @@
 """A picture grid of the gallery results (the paper's Fig. 4): target points against the traced path.
 
-Reads ``benchmarks/results/compare_methods[_<variant>].json`` (run ``compare_methods.py`` first)
-and the linkages it saved under ``benchmarks/results/linkages/<variant>/``; draws two panels per
+Reads ``benchmarks/results/compare_methods/<variant>.json`` (run ``compare_methods.py`` first)
+and the linkages it saved under ``benchmarks/results/compare_methods/linkages/<variant>/``; draws two panels per
 target with :func:`linkage_micp.plotting.draw_linkage`: the whole mechanism at crank angle 0 with
 its end-effector path, and below it the same drawing zoomed on the target (target samples joined to
 where the end effector is at each sample's time), titled with the exact rms_rel of the comparison.
@@ -9,12 +9,12 @@ No solver is run.
 
 Usage::
 
-    python benchmarks/gallery_grid.py --quick             # from compare_methods_quick.json
-    python benchmarks/gallery_grid.py                     # from compare_methods.json
-    python benchmarks/gallery_grid.py --variant full_20s  # from compare_methods_full_20s.json
+    python benchmarks/gallery_grid.py --quick             # from compare_methods/quick.json
+    python benchmarks/gallery_grid.py                     # from compare_methods/full.json
+    python benchmarks/gallery_grid.py --variant full_20s  # from compare_methods/full_20s.json
     python benchmarks/gallery_grid.py --method SA         # another method's answers
 
-Writes ``benchmarks/results/gallery_grid[_<variant>][_<method>].png``.
+Writes ``benchmarks/results/gallery_grid/<variant>[_<method>].png``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from _common import BENCH, fmt, gallery, result_paths  # noqa: E402
+from _common import BENCH, figure_path, fmt, gallery, result_paths  # noqa: E402
 from linkage_micp.linkage import Linkage  # noqa: E402
 from linkage_micp.plotting import draw_linkage  # noqa: E402
 
@@ -94,8 +94,7 @@ def main() -> None:
                  f"({machine['nproc']} cores, load {machine['load_at_start']}): target samples vs traced path",
                  fontsize=11)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / fig.get_figheight()))  # room for the suptitle
-    suffix = ("" if name == "full" else f"_{name}") + ("" if args.method == "pipeline" else f"_{args.method}")
-    out = raw.with_name(f"gallery_grid{suffix}.png")
+    out = figure_path("gallery_grid", name, "" if args.method == "pipeline" else f"_{args.method}")
     fig.savefig(out, dpi=100)
     plt.close(fig)
     print(f"wrote {out.relative_to(BENCH.parent)}")

@@ -32,7 +32,7 @@ Usage::
     python benchmarks/gallery_scaling.py                   # four_bar, ellipse, random5_1, 60 s limit
     python benchmarks/gallery_scaling.py --quick --render  # re-draw table and figure from the JSON
 
-Writes ``benchmarks/results/gallery_scaling[_<variant>].{md,json,png}`` (variants as in
+Writes ``benchmarks/results/gallery_scaling/<variant>.{md,json,png}`` (variants as in
 ``compare_methods.py``: ``quick``, or ``full`` without suffix, suffixed by ``--time`` and
 ``--targets`` when given). The JSON is rewritten after every run, so an interrupted run keeps
 what it measured.
@@ -55,8 +55,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import make_gallery  # noqa: E402
-from _common import (RESULTS, TARGETS, GalleryTarget, command, finish_machine, fmt, gallery, machine,  # noqa: E402
-                     machine_line, result_paths, score, table, variant, write_results)
+from _common import (TARGETS, GalleryTarget, command, figure_path, finish_machine, fmt, gallery,  # noqa: E402
+                     machine, machine_line, result_paths, score, table, variant, write_results)
 from linkage_micp import references  # noqa: E402
 from linkage_micp.errors import LinkageMicpError  # noqa: E402
 from linkage_micp.extract import extract_linkage, set_start  # noqa: E402
@@ -307,7 +307,7 @@ def draw(data: dict, path) -> None:
 
 def write(name: str, data: dict) -> None:
     """Figure, markdown and JSON of a run (finished or not)."""
-    draw(data, RESULTS / data["figure"])
+    draw(data, figure_path(STEM, name))
     write_results(STEM, name, markdown(data), data)
 
 
@@ -334,7 +334,7 @@ def main() -> None:
           f"of solving, plus incumbents", flush=True)
     data = {"machine": machine(), "command": command("gallery_scaling.py", sys.argv[1:]), "variant": name,
             "time_limit": time_limit, "incumbent_time": args.incumbent_time, "seed": args.seed,
-            "targets": [g.name for g in targets], "base": BASE, "figure": f"{result_paths(STEM, name)[0].stem}.png",
+            "targets": [g.name for g in targets], "base": BASE, "figure": figure_path(STEM, name).name,
             "rows": []}
     by_name = {g.name: g for g in targets}
     starts: dict[tuple[str, int, int], dict] = {}

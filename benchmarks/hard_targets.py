@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 
-from _common import command, finish_machine, gallery, machine, machine_line, score, table, timed, write_results
+from _common import command, finish_machine, gallery, machine, machine_line, score, table, timed, variant, write_results
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import random_linkage
 from linkage_micp.synthesis import synthesize
@@ -55,7 +55,7 @@ def main(argv: list[str]) -> None:
                        rows),
                 "", "bound and gap are in the MICP's terms (sum_sq in normalized units + w per node); "
                     "see each run's bound_statement in the JSON for the class it bounds."]
-    write_results("hard_targets", "full" if args.time == 60.0 else f"{args.time:g}s", markdown,
+    write_results("hard_targets", variant(False, args.time, 60.0, None), markdown,
                   {"machine": info, "runs": data})
 
 

@@ -13,8 +13,9 @@ mapped back to user units and re-simulated against the user-unit target. Usage::
 ``--refine`` passes ``functools.partial(linkage_micp.refine.refine, min_transmission_angle=11 deg)``
 as :func:`linkage_micp.synthesis.synthesize` does.
 
-Prints a markdown table (one row per target, then a summary per size) and writes it to
-``--out`` (default ``benchmarks/results/incumbent_recovery.md``). ``found K`` can be smaller
+Prints a markdown table (one row per target, then a summary per size) and writes it, with the raw
+rows as JSON, to ``benchmarks/results/incumbent_recovery/full.{md,json}`` (options that differ from
+the defaults are appended to the variant's name, e.g. ``full_refine``). ``found K`` can be smaller
 than ``K``: random linkages often trace curves that a smaller mechanism traces too.
 """
 
@@ -24,9 +25,11 @@ import argparse
 import functools
 import math
 import time
-from pathlib import Path
+import sys
 
 import numpy as np
+
+from _common import command, finish_machine, machine, machine_line, option_suffix, variant, write_results
 
 from linkage_micp.incumbent import find_incumbents
 from linkage_micp.kinematics import simulate, trajectory_error
@@ -60,7 +63,7 @@ def run_one(samples: int, n_nodes: int, index: int, args: argparse.Namespace, re
     }
 
 
-def markdown(rows: list[dict[str, object]], args: argparse.Namespace) -> str:
+def markdown(rows: list[dict[str, object]], args: argparse.Namespace) -> list[str]:
     """The results table and a per-size summary."""
     head = list(rows[0])
 
@@ -82,7 +85,7 @@ def markdown(rows: list[dict[str, object]], args: argparse.Namespace) -> str:
         lines.append(f"| {samples} | {k} | {len(group)} | {sum(e < EXACT for e in errs)} | "
                      f"{sum(e < ACCEPT for e in errs)} | {np.median(errs):.2e} | {max(errs):.2e} | "
                      f"{np.median(walls):.2f} | {max(walls):.2f} | {np.median([r['cpu (s)'] for r in group]):.2f} |")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def main() -> None:
@@ -93,13 +96,13 @@ def main() -> None:
     parser.add_argument("--time-budget", type=float, default=20.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--refine", action="store_true", help="refine the best fits with Ipopt (Eq. NLP), as the pipeline does")
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "incumbent_recovery.md")
     args = parser.parse_args()
     refine = None
     if args.refine:
         from linkage_micp.refine import refine as exact_refine
 
         refine = functools.partial(exact_refine, min_transmission_angle=math.radians(11.0))
+    info = machine()
     rows = []
     for samples in args.T:
         for n_nodes in args.sizes:
@@ -108,10 +111,13 @@ def main() -> None:
                 rows.append(row)
                 print(f"T={samples} K={n_nodes} #{index}: rms_rel {row['rms_rel']:.2e} in {row['wall (s)']:.1f} s",
                       flush=True)
-    text = markdown(rows, args)
-    print(text)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
+    info = finish_machine(info)
+    name = variant(False, args.time_budget, 20.0, None) + option_suffix(
+        per_size=(args.per_size, 10), sizes=(args.sizes, [4, 5, 6]), T=(args.T, [10, 12, 16]), seed=(args.seed, 0),
+        refine=(args.refine, False))
+    lines = markdown(rows, args) + ["", f"Command: `{command('incumbent_recovery.py', sys.argv[1:])}`", "",
+                                    machine_line(info)]
+    write_results("incumbent_recovery", name, lines, {"machine": info, "rows": rows})
 
 
 if __name__ == "__main__":

@@ -1,14 +1,18 @@
 """Forward-kinematics speed: 10,000 crank angles of Jansen's 7-node linkage (goal: well under 10 ms).
 
     .venv/bin/python benchmarks/kinematics_speed.py [--repeat 50]
+
+Writes ``benchmarks/results/kinematics_speed/full.{md,json}`` (other ``--repeat``/``--angles``
+name their own variant).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
+import sys
 import time
 
+from _common import command, finish_machine, machine, machine_line, option_suffix, table, write_results
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import jansen
 
@@ -18,6 +22,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=50)
     parser.add_argument("--angles", type=int, default=10_000)
     args = parser.parse_args()
+    info = machine()
     linkage = jansen()
     simulate(linkage, args.angles)  # warm-up
     times = []
@@ -26,8 +31,14 @@ def main() -> None:
         simulate(linkage, args.angles)
         times.append(time.perf_counter() - start)
     times.sort()
-    print(f"simulate(jansen(), {args.angles}): median {1e3 * times[len(times) // 2]:.2f} ms, "
-          f"best {1e3 * times[0]:.2f} ms over {args.repeat} runs (load {os.getloadavg()[0]:.2f})")
+    info = finish_machine(info)
+    row = {"angles": args.angles, "runs": args.repeat, "median_ms": 1e3 * times[len(times) // 2],
+           "best_ms": 1e3 * times[0]}
+    lines = [f"# Forward kinematics: simulate(jansen(), {args.angles})", "", machine_line(info), "",
+             f"Command: `{command('kinematics_speed.py', sys.argv[1:])}`", "",
+             *table(list(row), [list(row.values())])]
+    write_results("kinematics_speed", "full" + option_suffix(repeat=(args.repeat, 50), angles=(args.angles, 10_000)),
+                  lines, {"machine": info, "rows": [row], "times_s": times})
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ Usage::
     python benchmarks/min_angle.py --targets heart kidney jansen --angles 20 30 --nodes 4 5 6
     python benchmarks/min_angle.py --targets heart --angles 20 --nodes 4 --time 60 --no-micp
 
-Writes ``benchmarks/results/min_angle_<variant>.{md,json}``.
+Writes ``benchmarks/results/min_angle/<variant>.{md,json}``.
 """
 
 from __future__ import annotations

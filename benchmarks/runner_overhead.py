@@ -11,17 +11,19 @@ single-threaded processes (:class:`linkage_micp.runner.Runner`):
 
     python benchmarks/runner_overhead.py [--workers 2] [--trivial 400] [--tiny 8]
 
-Prints one JSON object; nothing is written.
+Prints one JSON object and writes it, with a table, to ``benchmarks/results/runner_overhead/full.{md,json}``
+(other options name their own variant).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import pickle
+import sys
 import time
 
+from _common import command, finish_machine, machine, machine_line, option_suffix, table, write_results
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import four_bar
 from linkage_micp.runner import Runner
@@ -60,13 +62,21 @@ def main() -> None:
     parser.add_argument("--trivial", type=int, default=400)
     parser.add_argument("--tiny", type=int, default=8)
     args = parser.parse_args()
+    info = machine()
     one = tiny_synthesis(0)
-    out = {"load_at_start": os.getloadavg(),
-           "trivial": [timed_map(w, identity, args.trivial) for w in (1, args.workers)],
+    out = {"trivial": [timed_map(w, identity, args.trivial) for w in (1, args.workers)],
            "tiny_synthesis": [timed_map(w, tiny_row, args.tiny) for w in (1, args.workers)],
-           "pickled_bytes": {"summary_row": len(pickle.dumps(tiny_row(0))), "synthesis_result": len(pickle.dumps(one))},
-           "load_at_end": os.getloadavg()}
+           "pickled_bytes": {"summary_row": len(pickle.dumps(tiny_row(0))), "synthesis_result": len(pickle.dumps(one))}}
+    info = finish_machine(info)
     print(json.dumps(out, indent=1))
+    rows = [{"tasks": kind, **run} for kind in ("trivial", "tiny_synthesis") for run in out[kind]]
+    lines = ["# What the runner costs per task", "", machine_line(info), "",
+             f"Command: `{command('runner_overhead.py', sys.argv[1:])}`", "",
+             *table(list(rows[0]), [list(r.values()) for r in rows]), "",
+             f"Pickled size of a task's return: a summary row {out['pickled_bytes']['summary_row']} B, a whole "
+             f"SynthesisResult {out['pickled_bytes']['synthesis_result']} B."]
+    name = "full" + option_suffix(workers=(args.workers, 2), trivial=(args.trivial, 400), tiny=(args.tiny, 8))
+    write_results("runner_overhead", name, lines, {"machine": info, **out})
 
 
 if __name__ == "__main__":

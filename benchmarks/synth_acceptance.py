@@ -10,7 +10,9 @@ shared/linkage-format.md). Goal: every run returns within 60 s with a linkage th
 the full cycle with rms_rel < 1e-4. The cases run as tasks of `linkage_micp.runner.Runner`
 (`--workers N` runs N at once; their 60 s then share the machine's cores).
 
-    .venv/bin/python benchmarks/synth_acceptance.py [--seeds 5] [--out benchmarks/results] [--workers 2]
+    .venv/bin/python benchmarks/synth_acceptance.py [--seeds 5] [--workers 2]
+
+Writes ``benchmarks/results/synth_acceptance/full.{md,json}`` (``full_seeds<N>`` for other ``--seeds``).
 """
 
 from __future__ import annotations
@@ -25,24 +27,24 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+from _common import (add_runner_arguments, command, finish_machine, machine, machine_line, option_suffix, run_tasks,
+                     tests_module, write_results)
+from linkage_micp.references import random_linkage
+from linkage_micp.target import save_target
 
-from _common import add_runner_arguments, run_tasks  # noqa: E402
-from independent_sim import end_effector_path, simulate_document  # noqa: E402
-
-from linkage_micp.references import random_linkage  # noqa: E402
-from linkage_micp.target import save_target  # noqa: E402
+STEM = "synth_acceptance"
 
 
 def case(k: int, seed: int, folder: Path) -> dict:
+    """One random K-node target through ``linkage-micp synth``, scored by the independent simulator."""
+    sim = tests_module("independent_sim")
     rng = np.random.default_rng([k, seed])
     scale = float(10 ** rng.uniform(0, np.log10(300)))
     offset = rng.uniform(-1e4, 1e4, size=2)
     samples = int(rng.integers(10, 17))
     linkage = random_linkage(k, rng).transformed(scale, offset)
     doc = linkage.to_dict()
-    target = end_effector_path(doc, samples)
+    target = sim.end_effector_path(doc, samples)
     csv = save_target(folder / f"k{k}_s{seed}.csv", target)
     out = folder / f"k{k}_s{seed}"
     started = time.perf_counter()
@@ -52,8 +54,8 @@ def case(k: int, seed: int, folder: Path) -> dict:
     row = {"K": k, "seed": seed, "T": samples, "scale": scale, "exit": run.returncode, "wall_s": wall}
     if run.returncode == 0:
         found = json.loads((out / "linkage.json").read_text())
-        path = end_effector_path(found, samples)
-        dense = simulate_document(found, 3600)
+        path = sim.end_effector_path(found, samples)
+        dense = sim.simulate_document(found, 3600)
         assembles = all(np.isfinite(v).all() for v in dense.values())
         side = float(np.max(target.max(axis=0) - target.min(axis=0)))
         rms = float(np.sqrt(np.mean(np.sum((path - target) ** 2, axis=1))))
@@ -66,25 +68,23 @@ def case(k: int, seed: int, folder: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     add_runner_arguments(parser, default=1)   # serial unless asked
     args = parser.parse_args()
+    info = machine()
     with tempfile.TemporaryDirectory() as tmp:
         tasks = {f"k{k}_s{seed}": (k, seed, Path(tmp)) for k in (4, 5, 6) for seed in range(args.seeds)}
         rows = run_tasks(args, case, tasks, describe=json.dumps)
     ok = [r for r in rows if r["exit"] == 0 and r["assembles"] and r["rms_rel"] < 1e-4 and r["wall_s"] < 60]
     lines = ["# `linkage-micp synth` acceptance (random K-node targets, default time limit)", "",
-             f"command: `.venv/bin/python benchmarks/synth_acceptance.py --seeds {args.seeds}`", "",
+             f"command: `{command('synth_acceptance.py', sys.argv[1:])}`", "",
              "| K | seed | T | scale | exit | nodes | rms_rel | assembles | wall (s) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['K']} | {r['seed']} | {r['T']} | {r['scale']:.1f} | {r['exit']} | {r.get('nodes', '-')} | "
                      f"{r.get('rms_rel', float('nan')):.2e} | {r.get('assembles', '-')} | {r['wall_s']:.1f} |")
-    lines += ["", f"**{len(ok)} of {len(rows)}** within 60 s, assembling, rms_rel < 1e-4."]
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "synth_acceptance.md").write_text("\n".join(lines) + "\n")
-    (args.out / "synth_acceptance.json").write_text(json.dumps(rows, indent=1) + "\n")
-    print("\n".join(lines[-1:]))
+    info = finish_machine(info)
+    lines += ["", f"**{len(ok)} of {len(rows)}** within 60 s, assembling, rms_rel < 1e-4.", "", machine_line(info)]
+    write_results(STEM, "full" + option_suffix(seeds=(args.seeds, 5)), lines, {"machine": info, "rows": rows})
 
 
 if __name__ == "__main__":
