@@ -1,10 +1,13 @@
 """The solver layer: statuses, bounds, history, MIP starts, watchdog, with real HiGHS and SCIP."""
 
 import importlib.util
+import inspect
 import io
 import itertools
 import math
 import pickle
+import subprocess
+import sys
 import tempfile
 
 import numpy as np
@@ -12,8 +15,8 @@ import pyomo.environ as pyo
 import pytest
 
 import linkage_micp.solve as solve_mod
-from linkage_micp.solvers import Reporter
 from linkage_micp.errors import OptionsError, SolverUnavailableError
+from linkage_micp.solvers import BACKENDS, Backend, Reporter
 from linkage_micp.solve import SolveResult, solve
 
 HAS = {name: importlib.util.find_spec(mod) is not None for name, mod in solve_mod._MODULES.items()}
@@ -515,6 +518,38 @@ def test_worker_streams_only_strictly_improving_incumbents(minimize, objectives,
         sent.append(pickle.load(out))
     assert [m[2] for m in sent] == kept and all(m[0] == "incumbent" for m in sent)
     assert reporter.objective == kept[-1] and list(reporter.values) == [3.0]
+
+
+@pytest.mark.parametrize("solver", sorted(BACKENDS))
+def test_every_backend_implements_the_protocol(solver):
+    backend = BACKENDS[solver]
+    for name in ("restricted", "check_start", "set_start", "solve"):
+        assert inspect.signature(getattr(backend, name)) == inspect.signature(getattr(Backend, name)), name
+
+
+@needs_highs
+def test_the_worker_imports_only_its_package_numpy_and_the_solver(tmp_path):
+    """Run by path, the child loads ``linkage_micp.solvers`` without ``linkage_micp`` itself (and
+    so without Pyomo and matplotlib); an unreadable model is reported as an error message."""
+    request = tmp_path / "request.pkl"
+    request.write_bytes(pickle.dumps({"lp_path": str(tmp_path / "missing.lp"), "columns": [], "solver": "highs",
+                                      "time_limit": 5.0, "mip_gap": 1e-4, "log": False, "threads": 1, "start": None}))
+    with open(tmp_path / "imports.txt", "wb") as log:
+        worker = subprocess.Popen([sys.executable, "-P", "-X", "importtime", str(solve_mod._WORKER), str(request)],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log)
+        try:
+            message = pickle.load(worker.stdout)
+            worker.wait(timeout=60)
+        finally:
+            worker.stdin.close()
+            worker.kill()
+            worker.wait()
+    assert message[0] == "error" and "missing.lp" in message[1]
+    imported = {line.rsplit("|", 1)[1].strip() for line in (tmp_path / "imports.txt").read_text().splitlines()
+                if line.startswith("import time:") and "|" in line}
+    assert "linkage_micp.solvers.highs" in imported
+    library = {name for name in imported if name.split(".")[0] in ("linkage_micp", "pyomo", "matplotlib")}
+    assert all(name.startswith("linkage_micp.solvers") for name in library), sorted(library)
 
 
 @pytest.mark.parametrize("solver", BOTH)
