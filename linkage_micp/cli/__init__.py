@@ -8,6 +8,12 @@ the parser from the registry, so a new subcommand is one decorated function::
     @subcommand("synth", "synthesize a linkage for a target curve", _synth_arguments)
     def _synth(args: argparse.Namespace) -> int: ...
 
+Each subcommand's arguments and handler live together in one module: :mod:`.simulate`
+(``simulate``, ``check``, ``plot``, ``animate``), :mod:`.synth`, :mod:`.export` (``export``,
+``view``), :mod:`.sweep` (``sweep``, ``bound``); :mod:`.common` holds the registry, the argparse
+types and the arguments several subcommands share, :mod:`.signals` the SIGINT/SIGTERM handling and
+:mod:`.entry` the parser and :func:`main`.
+
 Exit codes:
 
 - ``0`` success;
