@@ -14,7 +14,8 @@ import importlib, pkgutil, sys, types
 sys.path.insert(0, {str(TESTS)!r})
 import linkage_micp as lm
 for info in pkgutil.walk_packages(lm.__path__, "linkage_micp."):
-    importlib.import_module(info.name)
+    if not info.name.endswith(".__main__"):          # entry points run their command when imported
+        importlib.import_module(info.name)
 from test_api_reference import _documented, _resolve
 documented = _documented()
 for name in lm.__all__:
