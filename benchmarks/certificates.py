@@ -51,7 +51,7 @@ def certify(name: str, points, K: int, S: int, budget: float, seed: int, anchor_
             "certified": certified, "micp_time": sum(x["wall_time"] for x in rounds),
             "micp_nodes": sum(x["nodes"] or 0 for x in rounds), "rounds": rounds,
             "statuses": [x["status"] for x in rounds], "stage_times": r.stage_times,
-            "bound_statement": r.bound_statement, "settings": r.settings, "log": r.log}
+            "bound_statement": r.bound_statement, "settings": r.settings_record(), "log": r.log}
 
 
 def progress_line(row: dict) -> str:

@@ -221,7 +221,7 @@ def _result_row(result) -> dict[str, Any]:
         row.update(status="infeasible", message="the design constraints are proven infeasible")
     else:
         row.update(status="no_linkage",
-                   message=f"no verified linkage within time_limit = {result.settings['time_limit']:g} s")
+                   message=f"no verified linkage within time_limit = {result.settings.time_limit:g} s")
     return row
 
 

@@ -236,7 +236,7 @@ def test_incumbent_work_is_checked_and_recorded(target):
     with pytest.raises(OptionsError, match="incumbent_work"):
         synthesize(target, max_nodes=4, micp=False, incumbent_work=0)
     result = synthesize(target, max_nodes=4, micp=False, incumbent_work=64)
-    assert result.settings["incumbent_work"] == 64
+    assert result.settings.options.incumbent_work == 64
 
 
 def test_no_admitted_topology_ends_without_a_linkage(target):
@@ -244,3 +244,71 @@ def test_no_admitted_topology_ends_without_a_linkage(target):
 
     result = synthesize(target, max_nodes=4, micp=False, time_limit=600, constraints=[SizeLimits(nodes=5)])
     assert not result.ok and not result.candidates
+
+
+@pytest.mark.parametrize("micp_options, words", [
+    ({"pieces": 5}, r"micp_options\['pieces'\].*synthesize\(\.\.\., pieces=\.\.\.\)"),
+    ({"weight": 1e-3}, r"micp_options\['weight'\].*SynthesisOptions\(weight=\.\.\.\)"),
+    ({"max_nodes": 5}, r"micp_options\['max_nodes'\]"),
+    ({"no_such_option": 1}, r"micp_options\['no_such_option'\] is not an option of MICPOptions.*anchor_cuts"),
+])
+def test_micp_options_that_belong_elsewhere_or_nowhere_are_options_errors(target, micp_options, words):
+    with pytest.raises(OptionsError, match=words):
+        synthesize(target, max_nodes=4, micp_options=micp_options)
+
+
+def test_tuning_knobs_come_as_keywords_or_as_options_but_not_both(target):
+    from linkage_micp.synthesis import SynthesisOptions
+
+    with pytest.raises(OptionsError, match=r"pieces is given both as a keyword \(5\) and in options \(7\)"):
+        synthesize(target, max_nodes=4, options=SynthesisOptions(pieces=7), pieces=5)
+    with pytest.raises(OptionsError, match="no option 'piece'.*SynthesisOptions: pieces"):
+        synthesize(target, max_nodes=4, piece=5)
+    with pytest.raises(OptionsError, match="cut_rounds must be an integer >= 0"):
+        SynthesisOptions(cut_rounds=-1)
+    by_options = synthesize(target, max_nodes=4, micp=False, options=SynthesisOptions(incumbent_work=64, mip_gap=0.01))
+    by_keywords = synthesize(target, max_nodes=4, micp=False, incumbent_work=64, mip_gap=0.01)
+    assert by_options.settings == by_keywords.settings
+    assert by_options.settings.options.incumbent_work == 64 and by_options.settings.options.mip_gap == 0.01
+
+
+def test_the_report_settings_keep_their_keys_and_values(target):
+    from linkage_micp.target import exact_tolerance
+
+    result = synthesize(target, max_nodes=4, micp=False, time_limit=30, incumbent_work=64)
+    settings = result.to_dict()["settings"]
+    assert list(settings) == ["max_nodes", "pieces", "solver", "time_limit", "min_transmission_angle",
+                              "min_transmission_angle_deg", "seed", "weight", "mip_gap", "micp", "T", "target_rows",
+                              "sample_stride", "exact_rms_rel", "constraints", "solutions", "incumbent_work"]
+    assert settings["time_limit"] == 30.0 and isinstance(settings["time_limit"], float)
+    assert settings["min_transmission_angle_deg"] == pytest.approx(5.0) and settings["weight"] == 1e-4
+    assert settings["T"] == settings["target_rows"] == len(target) and settings["constraints"] == []
+    assert settings["exact_rms_rel"] == exact_tolerance(target) and settings["incumbent_work"] == 64
+    assert json.loads(json.dumps(result.to_dict()))["settings"] == settings
+
+
+def test_the_bound_statement_is_rendered_from_the_certificate_record():
+    from linkage_micp.synthesis import Certificate, MICPClass
+
+    micp_class = MICPClass(max_nodes=4, weight=1e-4, samples=8, box=1.5, min_length=0.1, sectors=8, sos="log",
+                           quadratic="outer", length_relaxation="sector", relaxation="rods of constant length",
+                           angle_range_deg=(45.0, 135.0), answer_angle_range_deg=(22.5, 157.5),
+                           anchor_bounds={"fixed": {"lower": 0.0123}, "crank_pin": None})
+    assert Certificate(micp_class, 0.2, "optimal", 0.0).statement == (
+        "lower bound on sum_sq (normalized units: target box centred, larger side 1) + 0.0001 * nodes over every "
+        "linkage of at most 4 nodes whose nodes stay in the box |x|, |y| <= 1.5 (normalized), rods >= 0.1, angles "
+        "between 45.0 and 135.0 deg at every movable node at all 8 samples (for rods in any direction), with rods "
+        "of constant length, and sum_sq >= 0.0123 (the target's proven best circle fit) when the end effector "
+        "hangs from a fixed node; a bound of the relaxation, so also of the exact problem over that class")
+    assert Certificate(micp_class, None, "no_incumbent", math.inf).statement.startswith("no MICP bound")
+    assert micp_class.to_dict()["sector_guarantee_deg"] == (45.0, 135.0)
+
+
+def test_the_deletion_filter_keeps_an_irreducible_conflict():
+    from linkage_micp.synthesis.conflicts import deletion_filter
+
+    def conflict(_, __, trial):   # a set is infeasible exactly when it holds both 1 and 3
+        return 1 in trial and 3 in trial, True
+
+    assert deletion_filter([1, 2, 3, 4], conflict) == ((1, 3), True)
+    assert deletion_filter([1, 3], lambda *_: (False, False)) == ((1, 3), False)

@@ -1,0 +1,128 @@
+"""The entry point of the verified pipeline: :func:`synthesize`.
+
+Contract: check every option once (:class:`~linkage_micp.synthesis.options.SynthesisSettings`)
+and the solver's availability before any search, then run the stages on one
+:class:`~linkage_micp.synthesis.run.Run`: the incumbent engine
+(:mod:`~linkage_micp.synthesis.incumbents`), the MICP with verify and cut
+(:mod:`~linkage_micp.synthesis.micp_stage`), and return what was verified, also when
+interrupted.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+from numpy.typing import ArrayLike
+
+from ..errors import SolverUnavailableError
+from ..target import check_target
+from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
+from .conflicts import no_topology_conflict
+from .incumbents import incumbents
+from .micp_stage import micp as micp_stage
+from .options import SynthesisOptions, SynthesisSettings
+from .results import SynthesisResult
+from .run import Progress, Run
+
+if TYPE_CHECKING:
+    from ..constraints import DesignConstraint
+
+__all__ = ["synthesize"]
+
+
+def synthesize(
+    target: ArrayLike,
+    *,
+    max_nodes: int = 5,
+    time_limit: float = 120.0,
+    min_transmission_angle: float = DEFAULT_MIN_TRANSMISSION_ANGLE,
+    seed: int = 0,
+    micp: bool = True,
+    constraints: Sequence[DesignConstraint] = (),
+    solutions: int = 1,
+    progress: Progress | None = None,
+    log: bool = False,
+    options: SynthesisOptions | None = None,
+    **tuning: Any,
+) -> SynthesisResult:
+    """Design a linkage whose end effector traces ``target`` ``(T, 2)`` (user units).
+
+    ``max_nodes`` K bounds the nodes (motor + fixed + movable); ``time_limit`` (seconds) bounds
+    the whole call: a time limit returns the best verified linkage with its gap.
+    ``min_transmission_angle`` (radians) is aimed at by the incumbent fits (plus
+    :data:`~linkage_micp.synthesis.REFINE_MARGIN`), enforced by refinement and checked over the
+    dense cycle. ``seed`` seeds the incumbent engine's starts. ``micp=False`` runs the incumbent
+    engine only. ``constraints``: design constraints of :mod:`linkage_micp.constraints` (fixed
+    centre, bounded or forbidden regions, rod lengths), stated on the incumbent engine's fits
+    (pinned parameters, penalties), imposed on the MICP and on refinement as constraints and
+    checked by verification over the dense cycle. ``solutions = k`` asks for up to ``k``
+    verified linkages of distinct topologies (isomorphic ones counted once), found by the
+    incumbent engine and by MICP rounds with no-good cuts on the topologies already returned
+    (:attr:`SynthesisResult.solutions`). ``progress(stage, info)`` is called at every step;
+    ``log=True`` prints every step.
+
+    ``options``: the tuning knobs (:class:`~linkage_micp.synthesis.SynthesisOptions`: ``pieces``,
+    ``solver``, ``weight``, ``mip_gap``, ``incumbent_time``, ``incumbent_work``, ``cut_rounds``,
+    ``tolerance``, ``micp_options``, ``samples``, ``exact_rms_rel``). Each may also be given as a
+    keyword of the same name (``synthesize(target, solver="scip")``), but not both ways.
+    ``incumbent_time`` defaults to half of ``time_limit`` with the MICP (it stops early on an
+    exact fit); the incumbent engine's budget is ``incumbent_work`` starts fitted, so that a
+    seed gives the same answer on a fast and a loaded machine while the time is not reached.
+    ``micp_options`` override fields of :class:`linkage_micp.model.MICPOptions` other than
+    ``max_nodes``, ``pieces`` and ``weight``. ``samples``: how many of a timed target's rows the
+    fits and the MICP use (every ``k``-th row, so it must divide the row count; default: all
+    rows up to :data:`~linkage_micp.target.MAX_SAMPLES`, else the largest divisor of the row count
+    not above it; :func:`~linkage_micp.target.timed_samples`). Verification scores every row,
+    and :attr:`SynthesisResult.target` keeps them all. ``exact_rms_rel``: the error at which an
+    answer is exact and the incumbent search stops (default: ten times what the target's written
+    decimal precision alone causes, at least 1e-10; :func:`~linkage_micp.target.exact_tolerance`).
+
+    Every option is checked before any search (OptionsError naming it, also for an unknown
+    keyword or a ``micp_options`` key that belongs elsewhere), and so is the solver's
+    availability (SolverUnavailableError). When no topology of at most ``max_nodes`` nodes is
+    admitted by the design constraints, the result is at once
+    :attr:`~SynthesisResult.infeasible`, its conflict naming them. A KeyboardInterrupt (Ctrl-C in
+    a notebook, or :class:`~linkage_micp.errors.Interrupted` from a signal handler) stops the
+    search: the solver process is killed and its files removed, and the result holds the
+    candidates verified so far, its :attr:`~SynthesisResult.interrupted` naming the signal.
+    """
+    points = check_target(target)
+    settings = SynthesisSettings.resolve(points, SynthesisOptions.merged(options, tuning), constraints,
+                                         max_nodes=max_nodes, time_limit=time_limit,
+                                         min_transmission_angle=min_transmission_angle, seed=seed, micp=micp,
+                                         solutions=solutions)
+    if micp:
+        _check_solver(settings.options.solver)
+    run = Run(points, settings, progress, log, constraints)
+    interrupted = None
+    run.conflict = no_topology_conflict(run)
+    try:
+        if run.conflict is None:
+            run.note("incumbent", f"searching the topologies of up to {settings.max_nodes} nodes")
+            incumbents(run, max(0.5, min(_incumbent_budget(settings), run.remaining() - 1.0)))
+            if micp:
+                micp_stage(run)
+    except KeyboardInterrupt as exc:   # Ctrl-C, or errors.Interrupted from a signal handler
+        interrupted = getattr(exc, "signal", "SIGINT")
+        run.note("interrupted", f"{interrupted}: stopped; keeping the candidates verified so far")
+    run.note("done", "verified linkage found" if run.best() else "no verified linkage")
+    return run.result(interrupted)
+
+
+def _incumbent_budget(settings: SynthesisSettings) -> float:
+    """Seconds for the incumbent engine: ``incumbent_time``, else half of the time limit with the
+    MICP and all of it without."""
+    given = settings.options.incumbent_time
+    return given if given is not None else settings.time_limit / (2.0 if settings.micp else 1.0)
+
+
+def _check_solver(solver: str) -> None:
+    """A clear error now, not after the incumbent stage, when the solver is missing
+    (:mod:`linkage_micp.solve`'s check, with the way round it)."""
+    from ..solve import _check_available
+
+    try:
+        _check_available(solver)
+    except SolverUnavailableError as err:
+        raise SolverUnavailableError(f"{err}; or pass micp=False for the incumbent engine only") from err

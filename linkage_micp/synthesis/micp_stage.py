@@ -1,0 +1,240 @@
+"""Stage 2 of the pipeline: the MICP (Eq. MICP) from the best verified incumbent, with verify and cut.
+
+Contract: :func:`micp` builds the MICP sized so that the best verified incumbent (and the
+alternatives asked for) are feasible points (:func:`~linkage_micp.synthesis.options.size_micp_options`),
+records the class its bound holds over (:func:`record_class`, a
+:class:`~linkage_micp.synthesis.results.MICPClass` on the run), solves it in rounds, extracts,
+refines and verifies every answer, and cuts answered topologies with no-good cuts
+(:mod:`linkage_micp.cuts`) until the answer is certified, close to its relaxation, or the rounds
+or the time run out. Without time for it the MICP is skipped, and the run records why
+(:func:`skip_micp`). A first round proven infeasible is explained by
+:func:`~linkage_micp.synthesis.conflicts.explain_infeasibility`. :func:`started_model` and
+:func:`write_start` are the one way a start (user units) is put on a built MICP.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+from ..errors import BudgetExceeded, LinkageMicpError
+from ..linkage import Linkage
+from .incumbents import refine_candidate
+from .options import SIZED, size_micp_options
+from .ranking import distinct_valid, global_bound, topology_form
+from .results import MICPClass, MICPRound
+from .run import Run
+
+if TYPE_CHECKING:
+    from ..constraints import DesignConstraint
+    from ..model import MICPOptions
+
+__all__ = ["micp", "skip_micp", "micp_options", "started_model", "write_start", "wider", "record_class",
+           "RESERVE", "MICP_STALL", "MICP_LEAST"]
+
+RESERVE = 4.0
+"""Seconds kept back from the MICP for extracting, refining and verifying its answer."""
+
+MICP_STALL = (15.0, 0.25)
+"""A MICP round stops once neither its incumbent nor its bound has improved for
+``max(15 s, 0.25 * its budget)`` (:func:`~linkage_micp.solve.solve`'s ``stall``): measured on
+the five-node target of ``benchmarks/micp_scaling.py --diagnose``, a bound that has stalled at
+``4 w`` does not move in the next 240-300 s, and an exact answer found by the incumbent engine
+should not wait out the whole time limit for a proof that does not come."""
+
+MICP_LEAST = 3.0
+"""Fewest seconds of branch-and-bound worth building the MICP for; with less left after the
+incumbent stage the MICP is skipped and the report says so."""
+
+
+def micp_options(run: Run, start: Linkage | None, *, overrides: bool = True) -> MICPOptions:
+    """:func:`size_micp_options` with the run's settings (:attr:`SynthesisSettings.micp_overrides`;
+    ``overrides=False``: without the user's ``micp_options``, sized for ``start`` alone)."""
+    fields = dict(run.settings.micp_overrides)
+    if not overrides:
+        fields = {key: fields[key] for key in SIZED}
+    return size_micp_options(run.norm, start, solver=run.settings.options.solver, **fields)
+
+
+def started_model(run: Run, options: MICPOptions, constraints: Sequence[DesignConstraint],
+                  start: Linkage | None) -> tuple[Any, bool]:
+    """The MICP with ``constraints`` and ``start`` (user units, or None) as its MIP start;
+    returns ``(model, the start is a feasible point)``."""
+    from ..model import build_model
+
+    model = build_model(run.target, options, deadline=run.deadline - RESERVE)
+    return model, write_start(model, constraints, start)
+
+
+def write_start(model: Any, constraints: Sequence[DesignConstraint], start: Linkage | None) -> bool:
+    """Write ``start`` onto ``model`` and (re-)add the design ``constraints`` after it (the
+    disjuncts of :class:`~linkage_micp.constraints.ForbiddenRegion` start from the positions
+    already set); True when the start is a feasible point of the whole model, cuts included."""
+    from ..constraints import apply_to_micp
+    from ..extract import constraint_violations, set_start
+
+    if model.component("design_constraints") is not None:
+        model.del_component("design_constraints")
+    feasible = start is not None and set_start(model, start)
+    if constraints:
+        apply_to_micp(model, constraints)
+        feasible = feasible and not constraint_violations(model)
+    return feasible
+
+
+def wider(options: MICPOptions, other: MICPOptions) -> MICPOptions:
+    """``options`` with the larger box, the shorter minimum rod and the more sectors of the two:
+    its class contains both classes, so its infeasibility proves theirs."""
+    return dataclasses.replace(options, box=max(options.box, other.box),
+                               min_length=min(options.min_length, other.min_length),
+                               sectors=max(options.sectors, other.sectors))
+
+
+def record_class(model: Any, samples: int) -> MICPClass:
+    """The class the bound of the built MICP ``model`` holds over: its options' box, minimum rod
+    length, sector guarantee (Eq. sectorFinal: ``[2 pi/M + eps, pi - 2 pi/M]`` whatever the
+    rods' directions), length relaxation and anchor bounds."""
+    from ..blocks.rod_length import inner_error, outer_error
+    from ..blocks.sectors import guaranteed_angle_range
+
+    options = model.micp_options
+    lo, hi = guaranteed_angle_range(options.sectors, options.sector_epsilon)
+    if options.length_relaxation == "sector":
+        shorter, longer = inner_error(options.length_sector_pairs), outer_error(options.length_facets)
+        lengths = (f"every rod's length constant over the samples to within -{shorter:.2%} / +{longer:.2%} "
+                   f"({2 * options.length_sector_pairs} sectors, {options.length_facets}-gon)")
+    else:
+        lengths = f"squared rod lengths relaxed to {options.pieces}-breakpoint piecewise-linear bounds"
+    return MICPClass(max_nodes=options.max_nodes, weight=options.weight, samples=samples, box=options.box,
+                     min_length=options.min_length, sectors=options.sectors, sos=options.sos,
+                     quadratic=options.quadratic, length_relaxation=options.length_relaxation, relaxation=lengths,
+                     angle_range_deg=(math.degrees(2 * math.pi / options.sectors + options.sector_epsilon),
+                                      math.degrees(math.pi - 2 * math.pi / options.sectors)),
+                     answer_angle_range_deg=(math.degrees(lo), math.degrees(hi)),
+                     anchor_bounds=None if model.anchor_bounds is None else model.anchor_bounds.to_dict())
+
+
+def skip_micp(run: Run, why: str) -> None:
+    """Record that the MICP was not solved, and why (in the log and :attr:`Run.micp_skipped`)."""
+    run.micp_skipped = why
+    run.note("micp", f"skipped: {why}")
+
+
+def _build(run: Run) -> tuple[Any, MICPOptions, bool, dict[str, int]] | None:
+    """The MICP, sized for the best verified incumbent (and the alternatives asked for), with it
+    as the start: ``(model, options, the start is a feasible point, its statistics)``; None
+    (skipped) when no time is left or the build does not fit in the budget."""
+    from ..model import model_statistics
+
+    incumbent = run.best()
+    if run.remaining() < RESERVE + MICP_LEAST:
+        skip_micp(run, f"{max(0.0, run.remaining()):.1f} s of the time limit left after the incumbent stage")
+        return None
+    start = time.perf_counter()
+    # Without a verified incumbent the box is still sized to hold the best assembling candidate,
+    # so that candidates refined under fewer constraints can start the deletion filter's solves.
+    assembling = [c for c in run.candidates if c.verification.error.assembles]
+    sizing = incumbent or min(assembling, key=lambda c: c.objective, default=None)
+    options = micp_options(run, None if sizing is None else sizing.linkage)
+    for alternative in distinct_valid(run.candidates)[1:run.settings.solutions]:   # their starts must fit too
+        options = wider(options, micp_options(run, alternative.linkage))
+    try:
+        model, accepted_start = started_model(run, options, run.constraints,
+                                              None if incumbent is None else incumbent.linkage)
+    except BudgetExceeded as err:
+        run.timed("micp_build", time.perf_counter() - start)
+        skip_micp(run, str(err))
+        return None
+    stats = model_statistics(model)
+    run.timed("micp_build", time.perf_counter() - start)
+    return model, options, accepted_start, stats
+
+
+def micp(run: Run) -> None:
+    """Stage 2: the MICP from the best verified incumbent, with the verify-and-cut loop.
+
+    Each round's answer is extracted, refined and verified. The loop cuts the answer's topology
+    (:func:`~linkage_micp.cuts.add_topology_cut`) and solves again while the answer is invalid
+    or far above its relaxed objective (at most ``cut_rounds`` such rounds), and, for
+    ``solutions = k``, until its answers span ``k`` distinct topologies: round ``r`` then gives
+    the relaxation's best topology other than those of rounds ``1 .. r-1`` (at most ``2 (k - 1)``
+    more rounds: an isomorphic relabelling of a returned topology costs a round).
+    Every round after the first starts from the best verified candidate of a topology not cut
+    yet (without a start HiGHS rarely finds an incumbent at all). With ``k > 1`` each round gets
+    its share of the remaining time, so that alternatives are searched at all."""
+    from ..cuts import add_topology_cut
+    from ..extract import extract_linkage
+    from ..solve import solve
+
+    built = _build(run)
+    if built is None:
+        return
+    model, options, accepted_start, stats = built
+    o, wanted = run.settings.options, run.settings.solutions
+    run.micp_class = record_class(model, len(run.target))
+    run.note("micp", f"model: {stats['binaries']} binaries, {stats['continuous']} continuous, "
+                     f"{stats['constraints']} constraints; start {'mapped' if accepted_start else 'not mapped'}")
+    last_round = o.cut_rounds + 1 + 2 * (wanted - 1)
+    returned: set = set()   # canonical topologies of the rounds' answers (each cut after its round)
+    for number in range(1, last_round + 1):
+        # solve() may overrun its limit by its watchdog's grace (5 s + 10 %) before the kill.
+        budget = (run.remaining() - RESERVE - 5.0) / 1.1
+        if wanted > 1:
+            budget /= max(1, wanted - len(returned))
+        if budget < 1.0:
+            run.note("micp", f"no time left for round {number}")
+            break
+        if number > 1:  # start from the best verified topology not returned (so not cut) yet
+            alternative = next((c.linkage for c in distinct_valid(run.candidates)
+                                if topology_form(c.linkage) not in returned), None)
+            accepted_start = write_start(model, run.constraints, alternative)
+        result = solve(model, solver=o.solver, time_limit=budget, mip_gap=o.mip_gap,
+                       warmstart=bool(accepted_start), stall=max(MICP_STALL[0], MICP_STALL[1] * budget))
+        run.timed("micp_solve", result.wall_time)
+        record = dict(round=number, status=result.status, objective=result.objective, bound=result.bound,
+                      gap=result.gap, wall_time=result.wall_time, nodes=result.nodes,
+                      start_accepted=result.start_accepted, excluded_topologies=number - 1,
+                      statistics=stats, history=tuple(result.history), message=result.message)
+        run.note("micp", f"round {number}: {result.status}, objective {result.objective}, bound {result.bound}, "
+                         f"gap {result.gap:.3g}, {result.wall_time:.1f}s")
+        if not result.ok:
+            run.rounds.append(MICPRound(**record))
+            if result.status == "infeasible" and number == 1:
+                from .conflicts import explain_infeasibility   # it builds MICPs with this module
+
+                explain_infeasibility(run, options)
+            break
+        try:
+            answer = extract_linkage(model)
+        except LinkageMicpError as err:
+            run.rounds.append(MICPRound(**record))
+            run.note("micp", f"round {number}: extraction failed: {err}")
+            break
+        source = f"micp round {number}"
+        report = run.consider(source, refine_candidate(run, answer))
+        run.rounds.append(MICPRound(**record, answer=source))
+        with contextlib.suppress(LinkageMicpError):   # an answer of a broken topology counts for none
+            returned.add(topology_form(answer))
+        enough = len(returned) >= wanted
+        if enough and _certified(run):
+            run.note("micp", "verified answer within tolerance of the bound: certified")
+            break
+        close = report.verification.valid and report.objective - result.objective <= \
+            0.1 * abs(report.objective) + o.tolerance
+        if enough and (close or number > o.cut_rounds or result.status != "optimal"):
+            break
+        add_topology_cut(model)
+        why = (f"{len(returned)} of {wanted} topologies returned" if not enough else
+               "answer invalid" if not report.verification.valid else "answer far from its relaxation")
+        run.note("micp", f"round {number}: {why}; topology cut, solving again")
+
+
+def _certified(run: Run) -> bool:
+    """The best verified objective within ``tolerance`` (relative, at least absolute) of the bound."""
+    best, bound = run.best(), global_bound(run.rounds)
+    return best is not None and bound is not None and \
+        best.objective - bound <= run.settings.options.tolerance * max(1.0, abs(best.objective))

@@ -1,0 +1,110 @@
+"""The state of one :func:`~linkage_micp.synthesis.synthesize` call, shared by its stages.
+
+Contract: :class:`Run` owns the clock (time limit, deadline), the log and progress callback, the
+candidates verified so far (:meth:`Run.consider`, the only place a linkage is verified), the MICP
+rounds and what the MICP stage recorded (its class, or why it was skipped); the stages read the
+settings from :attr:`Run.settings` (:class:`~linkage_micp.synthesis.options.SynthesisSettings`)
+and never change them. :meth:`Run.result` turns the state into a
+:class:`~linkage_micp.synthesis.results.SynthesisResult`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..kinematics import trajectory_error
+from ..linkage import Linkage
+from ..target import normalize
+from ..verify import verify
+from .options import SynthesisSettings
+from .ranking import best_valid, global_bound
+from .results import CandidateReport, MICPClass, MICPRound, SynthesisResult
+
+if TYPE_CHECKING:
+    from ..constraints import DesignConstraint
+
+__all__ = ["Run", "Progress"]
+
+Progress = Callable[[str, Mapping[str, Any]], None]
+"""Progress callback: ``progress(stage, info)`` with ``info`` holding ``elapsed``,
+``best_rms_rel``, ``bound`` and ``gap`` where known."""
+
+
+class Run:
+    """State of one :func:`synthesize` call: clock, log, candidates."""
+
+    def __init__(self, target: np.ndarray, settings: SynthesisSettings, progress: Progress | None, log: bool,
+                 constraints: Sequence[DesignConstraint]) -> None:
+        self.full = target
+        self.target = target[:: settings.sample_stride]
+        self.constraints = tuple(constraints)
+        self.unit, self.norm = normalize(self.target)
+        self.settings = settings
+        self.started = time.perf_counter()
+        self.deadline = self.started + settings.time_limit
+        self.progress = progress
+        self.echo = log
+        self.candidates: list[CandidateReport] = []
+        self.rounds: list[MICPRound] = []
+        self.times: dict[str, float] = {}
+        self.lines: list[str] = []
+        self.conflict: tuple[tuple[DesignConstraint, ...], bool] | None = None
+        self.micp_class: MICPClass | None = None
+        self.micp_skipped: str | None = None
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.started
+
+    def remaining(self) -> float:
+        return self.deadline - time.perf_counter()
+
+    def note(self, stage: str, message: str) -> None:
+        line = f"[{self.elapsed():7.1f}s] {stage}: {message}"
+        self.lines.append(line)
+        if self.echo:
+            print(line, flush=True)
+        if self.progress is not None:
+            best = self.best()
+            bound = global_bound(self.rounds)
+            self.progress(stage, {
+                "elapsed": self.elapsed(), "message": message,
+                "best_rms_rel": None if best is None else best.verification.error.rms_rel,
+                "bound": bound, "gap": self.rounds[-1].gap if self.rounds else None,
+            })
+
+    def timed(self, stage: str, seconds: float) -> None:
+        self.times[stage] = self.times.get(stage, 0.0) + seconds
+
+    def best(self) -> CandidateReport | None:
+        return best_valid(self.candidates)
+
+    def objective(self, linkage: Linkage, sum_sq: float) -> float:
+        """The MICP's objective of an exact linkage: normalized sum_sq + w * nodes."""
+        return sum_sq / self.norm.scale**2 + self.settings.options.weight * len(linkage.nodes)
+
+    def consider(self, source: str, linkage: Linkage) -> CandidateReport:
+        """Verify ``linkage`` (user units) and record it."""
+        start = time.perf_counter()
+        verdict = verify(linkage, self.full, min_transmission_angle=self.settings.min_transmission_angle,
+                         constraints=self.constraints)
+        # The objective is the MICP's, over the samples it uses; verification scores every row.
+        sampled = verdict.error if self.full is self.target else trajectory_error(linkage, self.target)
+        self.timed("verify", time.perf_counter() - start)
+        report = CandidateReport(source, linkage, verdict, self.objective(linkage, sampled.sum_sq))
+        self.candidates.append(report)
+        state = "valid" if verdict.valid else "rejected (" + "; ".join(verdict.reasons) + ")"
+        self.note("verify", f"{source}: {len(linkage.nodes)} nodes, rms_rel {verdict.error.rms_rel:.3e}, {state}")
+        return report
+
+    def result(self, interrupted: str | None) -> SynthesisResult:
+        """What the run found, best verified linkage first (``interrupted``: the signal that
+        stopped it, or None)."""
+        best = self.best()
+        return SynthesisResult(self.full, self.norm, None if best is None else best.linkage,
+                               None if best is None else best.verification, self.candidates, self.rounds,
+                               self.settings, self.times, self.lines, self.conflict, interrupted,
+                               self.settings.sample_stride, self.micp_class, self.micp_skipped)
