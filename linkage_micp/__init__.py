@@ -49,7 +49,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree wi
     __version__ = "0.0.0"
 
 _LAZY = {
-    "synthesize": "synthesis", "SynthesisResult": "synthesis",
+    "synthesize": "synthesis", "SynthesisResult": "synthesis", "SynthesisOptions": "synthesis",
     "MICPOptions": "model", "build_model": "model", "model_statistics": "model",
     "solve": "solve", "SolveResult": "solve",
     "extract_linkage": "extract", "set_start": "extract",
