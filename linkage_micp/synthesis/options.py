@@ -5,7 +5,8 @@ value, what a good value is, whether the report records it). :class:`SynthesisOp
 tuning knobs, :class:`SynthesisSettings` the checked, resolved settings of one run (the common
 keywords plus the options, defaults filled in); :func:`check_fields` is the only validation and
 :meth:`SynthesisSettings.to_dict` the only writer of the report's ``settings``. Adding an option
-is one ``knob`` field here: its check, its settings record and its report key follow.
+is one ``knob`` field here: its check, its settings record, its report key (after the keys of
+:data:`_REPORT_ORDER`) and, with ``micp=True``, its passing on to the MICP's options follow.
 :func:`size_micp_options` sizes :class:`~linkage_micp.model.MICPOptions` for a start
 (Eq. MICP's box, minimum rod length, sectors of Eq. sectorFinal); :func:`check_micp_overrides`
 checks the ``micp_options`` mapping once.
@@ -43,10 +44,6 @@ costs one binary more per sector choice (log encoding) and about 1.8x the cone c
 (K = 5, T = 10: 453 binaries and 35,617 constraints against 392 and 20,193), paid only by starts
 whose angle needs it."""
 
-SIZED = ("max_nodes", "pieces", "weight")
-"""Fields of :class:`~linkage_micp.model.MICPOptions` that :func:`synthesize` sets from its own
-options; ``micp_options`` may not repeat them."""
-
 _REPORT_ORDER = ("max_nodes", "pieces", "solver", "time_limit", "min_transmission_angle",
                  "min_transmission_angle_deg", "seed", "weight", "mip_gap", "micp", "T", "target_rows",
                  "sample_stride", "exact_rms_rel", "constraints", "solutions", "incumbent_work")
@@ -54,10 +51,18 @@ _REPORT_ORDER = ("max_nodes", "pieces", "solver", "time_limit", "min_transmissio
 listed here follows them."""
 
 
-def knob(default: Any, check: Callable[[Any], bool] | None, expect: str, *, report: bool = True) -> Any:
+def knob(default: Any, check: Callable[[Any], bool] | None, expect: str, *, report: bool = True,
+         micp: bool = False) -> Any:
     """A checked option field: ``check(value)`` is True for a good value, ``expect`` says what a
-    good value is (for the error), ``report`` puts it in the report's ``settings``."""
-    return field(default=default, metadata={"check": check, "expect": expect, "report": report})
+    good value is (for the error), ``report`` puts it in the report's ``settings``, ``micp``
+    passes it on to :class:`~linkage_micp.model.MICPOptions` (a field of the same name, which
+    ``micp_options`` may then not repeat)."""
+    return field(default=default, metadata={"check": check, "expect": expect, "report": report, "micp": micp})
+
+
+def _micp_fields(obj: Any) -> dict[str, Any]:
+    """The :func:`knob` fields of dataclass ``obj`` that are passed on to MICPOptions, by name."""
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.metadata.get("micp")}
 
 
 def _integer(value: Any) -> bool:
@@ -102,20 +107,21 @@ def check_fields(obj: Any, prefix: str = "") -> None:
             raise OptionsError(f"{prefix}{f.name} must be {f.metadata['expect']}, got {value!r}")
 
 
-def check_micp_overrides(overrides: Mapping[str, Any]) -> None:
+def check_micp_overrides(overrides: Mapping[str, Any], own: Sequence[str] | None = None) -> None:
     """Every key of ``overrides`` (``micp_options``) a field of
-    :class:`~linkage_micp.model.MICPOptions` that the pipeline does not set itself (:data:`SIZED`);
-    else an OptionsError naming the key and where to set it."""
+    :class:`~linkage_micp.model.MICPOptions` that the pipeline does not set itself (``own``,
+    default :data:`SIZED`); else an OptionsError naming the key and where to set it."""
     from ..model import MICPOptions
 
+    own = SIZED if own is None else own
     names = [f.name for f in dataclasses.fields(MICPOptions)]
     for key in overrides:
-        if key in SIZED:
+        if key in own:
             raise OptionsError(f"micp_options[{key!r}]: {key} is an option of synthesize itself; pass "
                                f"synthesize(..., {key}=...) or SynthesisOptions({key}=...), not micp_options")
         if key not in names:
             raise OptionsError(f"micp_options[{key!r}] is not an option of MICPOptions; use one of "
-                               f"{', '.join(n for n in names if n not in SIZED)}")
+                               f"{', '.join(n for n in names if n not in own)}")
 
 
 @dataclass(frozen=True)
@@ -140,9 +146,11 @@ class SynthesisOptions:
     :func:`~linkage_micp.target.exact_tolerance` of the target).
     """
 
-    pieces: int = knob(9, lambda v: _whole(v) and v >= 2, "an integer >= 2 (breakpoints of the square bounds)")
+    pieces: int = knob(9, lambda v: _whole(v) and v >= 2, "an integer >= 2 (breakpoints of the square bounds)",
+                       micp=True)
     solver: str = knob("highs", _solver, "one of ('highs', 'scip', 'gurobi')")
-    weight: float | None = knob(None, _maybe(lambda v: _number(v) and v >= 0), "None or a finite number >= 0")
+    weight: float | None = knob(None, _maybe(lambda v: _number(v) and v >= 0), "None or a finite number >= 0",
+                                micp=True)
     mip_gap: float = knob(1e-4, lambda v: _number(v) and v >= 0, "a finite number >= 0")
     incumbent_time: float | None = knob(None, _maybe(lambda v: _number(v) and v >= 0),
                                         "None or a number of seconds >= 0", report=False)
@@ -187,7 +195,7 @@ class SynthesisSettings:
 
     max_nodes: int = knob(5, lambda v: _whole(v) and 3 <= v <= MAX_ENUMERATED_NODES,
                           f"an integer from 3 (motor, fixed pivot, end effector) to {MAX_ENUMERATED_NODES} "
-                          "(the incumbent engine enumerates topologies)")
+                          "(the incumbent engine enumerates topologies)", micp=True)
     time_limit: float = knob(120.0, lambda v: _number(v) and v > 0, "a positive number of seconds")
     min_transmission_angle: float = knob(DEFAULT_MIN_TRANSMISSION_ANGLE, lambda v: _number(v) and 0 <= v < math.pi / 2,
                                          "in [0, pi/2) radians")
@@ -236,8 +244,7 @@ class SynthesisSettings:
     def micp_overrides(self) -> Mapping[str, Any]:
         """The fields of :class:`~linkage_micp.model.MICPOptions` this run sets (K, S, w and
         ``micp_options``), for :func:`size_micp_options`."""
-        o = self.options
-        return {"max_nodes": self.max_nodes, "pieces": o.pieces, "weight": o.weight, **(o.micp_options or {})}
+        return {**_micp_fields(self), **_micp_fields(self.options), **(self.options.micp_options or {})}
 
     def to_dict(self) -> dict[str, Any]:
         """The report's ``settings`` (keys and values as other tools read them)."""
@@ -249,6 +256,12 @@ class SynthesisSettings:
         values["constraints"] = list(self.constraints)
         ordered = {key: values.pop(key) for key in _REPORT_ORDER}
         return {**ordered, **values}
+
+
+SIZED = tuple(f.name for cls in (SynthesisSettings, SynthesisOptions) for f in dataclasses.fields(cls)
+              if f.metadata.get("micp"))
+"""Fields of :class:`~linkage_micp.model.MICPOptions` that :func:`synthesize` sets from its own
+options (``max_nodes``, ``pieces``, ``weight``); ``micp_options`` may not repeat them."""
 
 
 def _default_weight() -> float:
@@ -266,7 +279,7 @@ def size_micp_options(normalization: Normalization, start: Linkage | None, *, ma
     replace any other field (:func:`check_micp_overrides`)."""
     from ..model import MICPOptions
 
-    check_micp_overrides(overrides)
+    check_micp_overrides(overrides, own=())
     box, min_length, sectors = 1.5, 0.1, 8
     if start is not None:
         unit = normalization.linkage_to_unit(start)
