@@ -67,7 +67,7 @@ def test_a_missing_solver_is_reported_before_any_work(target, monkeypatch):
 
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pyscipopt" else real(name, *a))
-    with pytest.raises(SolverUnavailableError, match="pyscipopt"):
+    with pytest.raises(SolverUnavailableError, match="pyscipopt.*micp=False"):
         synthesize(target, max_nodes=4, solver="scip")
 
 
@@ -266,6 +266,8 @@ def test_tuning_knobs_come_as_keywords_or_as_options_but_not_both(target):
         synthesize(target, max_nodes=4, piece=5)
     with pytest.raises(OptionsError, match="cut_rounds must be an integer >= 0"):
         SynthesisOptions(cut_rounds=-1)
+    with pytest.raises(OptionsError, match="options must be a SynthesisOptions"):
+        synthesize(target, max_nodes=4, options={"pieces": 5})
     by_options = synthesize(target, max_nodes=4, micp=False, options=SynthesisOptions(incumbent_work=64, mip_gap=0.01))
     by_keywords = synthesize(target, max_nodes=4, micp=False, incumbent_work=64, mip_gap=0.01)
     assert by_options.settings == by_keywords.settings

@@ -181,17 +181,12 @@ def micp(run: Run) -> None:
     last_round = o.cut_rounds + 1 + 2 * (wanted - 1)
     returned: set = set()   # canonical topologies of the rounds' answers (each cut after its round)
     for number in range(1, last_round + 1):
-        # solve() may overrun its limit by its watchdog's grace (5 s + 10 %) before the kill.
-        budget = (run.remaining() - RESERVE - 5.0) / 1.1
-        if wanted > 1:
-            budget /= max(1, wanted - len(returned))
+        budget = _round_budget(run, len(returned))
         if budget < 1.0:
             run.note("micp", f"no time left for round {number}")
             break
         if number > 1:  # start from the best verified topology not returned (so not cut) yet
-            alternative = next((c.linkage for c in distinct_valid(run.candidates)
-                                if topology_form(c.linkage) not in returned), None)
-            accepted_start = write_start(model, run.constraints, alternative)
+            accepted_start = write_start(model, run.constraints, _next_start(run, returned))
         result = solve(model, solver=o.solver, time_limit=budget, mip_gap=o.mip_gap,
                        warmstart=bool(accepted_start), stall=max(MICP_STALL[0], MICP_STALL[1] * budget))
         run.timed("micp_solve", result.wall_time)
@@ -231,6 +226,21 @@ def micp(run: Run) -> None:
         why = (f"{len(returned)} of {wanted} topologies returned" if not enough else
                "answer invalid" if not report.verification.valid else "answer far from its relaxation")
         run.note("micp", f"round {number}: {why}; topology cut, solving again")
+
+
+def _round_budget(run: Run, returned: int) -> float:
+    """Seconds for the next round: what is left but :data:`RESERVE` and the solver watchdog's
+    grace (:func:`~linkage_micp.solve.solve` may overrun its limit by 5 s + 10 % before the
+    kill), shared by the topologies still wanted when ``solutions > 1``."""
+    budget = (run.remaining() - RESERVE - 5.0) / 1.1
+    wanted = run.settings.solutions
+    return budget / max(1, wanted - returned) if wanted > 1 else budget
+
+
+def _next_start(run: Run, returned: set) -> Linkage | None:
+    """The best verified linkage of a topology no round has returned (so not cut) yet."""
+    return next((c.linkage for c in distinct_valid(run.candidates) if topology_form(c.linkage) not in returned),
+                None)
 
 
 def _certified(run: Run) -> bool:

@@ -175,6 +175,9 @@ class SynthesisOptions:
         """``options`` (default: all defaults) with ``keywords`` (fields of this class given to
         ``synthesize`` as keywords) set; a keyword that is no field, or one ``options`` already
         sets to another value than its default, is an OptionsError."""
+        if options is not None and not isinstance(options, cls):
+            raise OptionsError(f"options must be a SynthesisOptions (or None), got {options!r}; "
+                               f"write options=SynthesisOptions(...)")
         names = {f.name: f.default for f in dataclasses.fields(cls)}
         for key, value in keywords.items():
             if key not in names:
