@@ -160,6 +160,7 @@ class SynthesisResult:
     candidates: list[CandidateReport]
     rounds: list[MICPRound]
     settings: SynthesisSettings
+    """The run's checked settings (the report's ``settings`` is :meth:`settings_record`)."""
     stage_times: dict[str, float]
     log: list[str] = field(default_factory=list)
     conflict_set: tuple[tuple[DesignConstraint, ...], bool] | None = None
