@@ -181,13 +181,14 @@ def test_micp_rounds_return_distinct_topologies(target):
 
 @pytest.mark.slow
 def test_impossible_constraints_are_reported_infeasible_with_the_conflict(target):
-    """A centre pinned inside a forbidden square (about 40 s): the MICP proves it infeasible and the
-    deletion filter drops the irrelevant rod limit from the conflict."""
+    """A centre pinned inside a forbidden square: the MICP proves it infeasible and the deletion
+    filter drops the irrelevant rod limit from the conflict. About 40 s alone on 2 cores; the
+    time limit only stops work, so it is set far above that (at 45 s a loaded machine ran out)."""
     from linkage_micp.constraints import FixedCentre, ForbiddenRegion, RodLengthLimits
 
     square = [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)]
     constraints = [FixedCentre(0.0, 0.0), RodLengthLimits(max_length=50.0), ForbiddenRegion(square)]
-    result = synthesize(target[::2].copy(), max_nodes=4, time_limit=45, constraints=constraints)
+    result = synthesize(target[::2].copy(), max_nodes=4, time_limit=300, constraints=constraints)
     assert not result.ok and result.infeasible
     assert [type(c).__name__ for c in result.conflict] == ["FixedCentre", "ForbiddenRegion"]
     assert "infeasible" in result.summary() and "ForbiddenRegion" in result.summary()
