@@ -18,7 +18,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from html import escape
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -31,7 +31,8 @@ if TYPE_CHECKING:
 
     from .synthesis import SynthesisResult
 
-__all__ = ["InlineAnimation", "html_table", "node_rows", "linkage_png", "linkage_html", "result_png", "result_html", "inline_animation"]
+__all__ = ["InlineAnimation", "html_table", "node_rows", "linkage_png", "linkage_html", "target_view", "result_png",
+           "result_html", "inline_animation"]
 
 
 def _png(ax: Axes, dpi: float = 80) -> bytes:
@@ -90,14 +91,31 @@ def linkage_html(linkage: Linkage) -> str:
     return _figure_and_table(linkage_png(linkage), table)
 
 
+def target_view(result: SynthesisResult) -> dict[str, Any]:
+    """The keywords of :func:`~linkage_micp.plotting.draw_linkage`, ``save_figure`` and ``animate``
+    that show ``result``'s target as its verification scored it.
+
+    Timed: ``{"target": result.target}``. Free timing (the verdict's ``timing``, ``docs/timing.md``):
+    the samples used as the target, each joined to the end effector at its matched angle, and the
+    whole drawing (``result.target``) as the curve, closed as the verdict was:
+    ``{"target": result.samples, "drawing": result.target, "timing": "free", "closed": ...}``.
+    """
+    verification = result.verification
+    if verification is None or verification.matched is None:
+        return {"target": result.target}
+    return {"target": result.samples, "drawing": result.target, "timing": "free",
+            "closed": verification.matched.closed}
+
+
 def result_png(result: SynthesisResult) -> bytes | None:
-    """The best verified linkage against the target (``None`` when there is none)."""
+    """The best verified linkage against the target (``None`` when there is none), drawn with
+    :func:`target_view`."""
     from .plotting import draw_linkage
 
     if result.linkage is None:
         return None
     error = result.verification.error
-    return _png(draw_linkage(result.linkage, target=result.target,
+    return _png(draw_linkage(result.linkage, **target_view(result),
                              title=f"{len(result.linkage.nodes)} nodes, rms_rel {error.rms_rel:.2e}"))
 
 
@@ -133,17 +151,21 @@ class InlineAnimation:
 
 
 def inline_animation(linkage: Linkage, target: ArrayLike | None = None, *, frames: int = 36, fps: int = 12,
-                     title: str | None = None, dpi: float = 72) -> InlineAnimation:
-    """One crank cycle of ``linkage`` in ``frames`` frames as matplotlib's JavaScript animation."""
+                     title: str | None = None, dpi: float = 72, timing: str = "timed", closed: bool = True,
+                     drawing: ArrayLike | None = None) -> InlineAnimation:
+    """One crank cycle of ``linkage`` in ``frames`` frames as matplotlib's JavaScript animation;
+    ``timing``, ``closed`` and ``drawing`` as in :func:`linkage_micp.plotting.animate` (under free
+    timing the samples' matched angles are frames too)."""
     from matplotlib.animation import FuncAnimation
 
     from .plotting import _animation_scene
 
-    if title is None and target is not None:
+    if title is None and target is not None and timing == "timed":
         title = f"rms_rel {trajectory_error(linkage, target).rms_rel:.2e}"
-    ax, draw = _animation_scene(linkage, frames, target, title, labels=False, dpi=dpi, blit=False)
+    ax, draw, angles = _animation_scene(linkage, frames, target, title, labels=False, dpi=dpi, blit=False,
+                                        timing=timing, closed=closed, drawing=drawing)
     draw(0)
     ax.figure.canvas.draw()   # lay the figure out once; the frames keep that layout
     ax.figure.set_layout_engine("none")
-    animation = FuncAnimation(ax.figure, draw, frames=frames, interval=1000 / fps, blit=False, repeat=True)
+    animation = FuncAnimation(ax.figure, draw, frames=len(angles), interval=1000 / fps, blit=False, repeat=True)
     return InlineAnimation(animation.to_jshtml(fps=fps, default_mode="loop"))

@@ -16,6 +16,8 @@ from linkage_micp.errors import OptionsError, TargetCurveError
 from linkage_micp.kinematics import crank_angles, simulate
 from linkage_micp.linkage import Linkage, Motor, Node
 from linkage_micp.plotting import animate, draw_linkage, save_figure
+from linkage_micp.plotting.animation import _animation_scene
+from linkage_micp.timing import match_timing
 from linkage_micp.references import jansen
 
 from format_example import FORMAT_EXAMPLE
@@ -217,3 +219,83 @@ def test_animation_with_joint_labels_writes_every_frame(tmp_path):
     path = animate(CROWDED, tmp_path / "crowded.gif", frames=2, labels=True)
     with Image.open(path) as image:
         assert image.n_frames == 2
+
+
+# -- targets without timing (docs/timing.md) ---------------------------------------------------
+def _uneven_samples(T: int = 14, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """The four-bar's end effector at ``T`` sorted random (uneven, unknown) crank angles, offset
+    so the whiskers have length; and those angles."""
+    angles = np.sort(np.random.default_rng(seed).uniform(0.0, 2 * np.pi, T))
+    return simulate(FOUR_BAR, angles).end_effector_path + [0.03, -0.02], angles
+
+
+def _whiskers(ax, T: int) -> np.ndarray:
+    (whiskers,) = [c for c in ax.collections if isinstance(c, LineCollection) and len(c.get_segments()) == T]
+    return np.array(whiskers.get_segments())
+
+
+def test_free_timing_figure_joins_samples_to_the_path_at_their_matched_angles():
+    target, _ = _uneven_samples()
+    drawing = np.vstack([target, target[:1]])  # a drawing that repeats its first point, as digitized ones do
+    ax = draw_linkage(FOUR_BAR, target=target, timing="free", drawing=drawing)
+    matched = match_timing(FOUR_BAR, target)
+    on_path = simulate(FOUR_BAR, matched.angles).end_effector_path
+    segments = _whiskers(ax, len(target))
+    np.testing.assert_allclose(segments[:, 0], on_path, atol=1e-9)
+    np.testing.assert_allclose(segments[:, 1], target, atol=0)
+    assert np.max(np.linalg.norm(segments[:, 0] - target - [-0.03, 0.02], axis=1)) < 0.05  # near the true angles
+    (polyline,) = [line for line in ax.lines if line.get_label().startswith("drawing")]
+    np.testing.assert_array_equal(polyline.get_xydata(), np.vstack([drawing, drawing[:1]]))
+    assert {"samples (14 points)", "drawing (15 points)"} <= set(ax.get_legend_handles_labels()[1])
+
+
+def test_free_timing_figure_of_an_open_path_draws_the_samples_as_an_open_polyline():
+    target, _ = _uneven_samples()
+    ax = draw_linkage(FOUR_BAR, target=target[:9], timing="free", closed=False)
+    (polyline,) = [line for line in ax.lines if line.get_label().startswith("drawing")]
+    np.testing.assert_array_equal(polyline.get_xydata(), target[:9])
+    timed = draw_linkage(FOUR_BAR, target=target)
+    assert not any(line.get_label().startswith("drawing") for line in timed.lines)
+
+
+def _effector(artists) -> np.ndarray:
+    (marker,) = [a for a in artists if a.get_gid() == "end-effector"]
+    return np.asarray(marker.get_xydata(), dtype=float).reshape(2)
+
+
+def test_free_timing_animation_passes_every_sample_at_its_matched_angle():
+    target, _ = _uneven_samples()
+    scene = _animation_scene(FOUR_BAR, 36, target, None, labels=False, dpi=60, blit=False, timing="free")
+    matched = match_timing(FOUR_BAR, target)
+    on_path = simulate(FOUR_BAR, matched.angles).end_effector_path
+    assert len(scene.angles) == 36 + len(target) and np.all(np.diff(scene.angles) > 0)
+    for d, angle in enumerate(np.mod(matched.angles, 2 * np.pi)):
+        (frame,) = np.flatnonzero(scene.angles == angle)
+        artists = scene.draw(frame)
+        np.testing.assert_allclose(_effector(artists), on_path[d], atol=1e-6)
+        rings = [a for a in artists if getattr(a, "get_markersize", lambda: 0)() == 11]
+        assert len(rings) == 1 and np.any(np.all(np.isclose(rings[0].get_xydata(), target[d]), axis=1))
+    last = scene.draw(len(scene.angles) - 1)
+    whiskers = [a for a in last if isinstance(a, LineCollection) and len(a.get_segments()) == len(target)]
+    assert len(whiskers) == 1  # every sample met by the end of the cycle
+    np.testing.assert_allclose(np.array(whiskers[0].get_segments())[:, 1], target)
+
+
+def test_timed_animation_frames_are_the_equal_crank_steps():
+    scene = _animation_scene(FOUR_BAR, 8, _target(), None, labels=False, dpi=60, blit=False)
+    np.testing.assert_array_equal(scene.angles, crank_angles(360)[::45])
+    np.testing.assert_allclose(_effector(scene.draw(2)), simulate(FOUR_BAR, [np.pi / 2]).end_effector_path[0])
+
+
+def test_free_timing_gif_has_a_frame_per_sample(tmp_path):
+    target, _ = _uneven_samples(T=6)
+    path = animate(FOUR_BAR, tmp_path / "free.gif", frames=12, target=target, timing="free")
+    with Image.open(path) as image:
+        assert image.n_frames == 12 + 6
+
+
+def test_a_drawing_without_samples_and_a_bad_timing_are_refused():
+    with pytest.raises(TargetCurveError, match="target="):
+        draw_linkage(FOUR_BAR, drawing=_target())
+    with pytest.raises(OptionsError, match="timing"):
+        draw_linkage(FOUR_BAR, target=_target(), timing="untimed")

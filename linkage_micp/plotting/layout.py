@@ -10,7 +10,7 @@ import numpy as np
 from ..kinematics import Simulation
 from ..linkage import Linkage
 from .parts import _draw_path, _draw_target
-from .scene import _FAINT, _INSET_BELOW, _JOINT_ZORDER, _LABEL_OFFSETS, _ROD, _size
+from .scene import _FAINT, _INSET_BELOW, _JOINT_ZORDER, _LABEL_OFFSETS, _ROD, _Samples, _size
 
 if TYPE_CHECKING:
     from matplotlib.artist import Artist
@@ -123,14 +123,13 @@ def _inset_bounds(ax: Axes, motion: np.ndarray, curve: np.ndarray) -> list[float
     return [x, y, w, h]
 
 
-def _draw_inset(ax: Axes, sim: Simulation, closed: bool | None, target: np.ndarray | None,
-                reached: np.ndarray | None) -> Axes:
+def _draw_inset(ax: Axes, sim: Simulation, closed: bool | None, samples: _Samples | None) -> Axes:
     """An inset zoomed on the end-effector path (unless ``closed`` is None) and the target.
 
     ``ax.indicate_inset_zoom`` frames the zoomed region in the main drawing and links it to the inset.
     """
     path = sim.end_effector_path
-    curve = _curve(sim, target, closed is not None)
+    curve = _curve(sim, None if samples is None else samples.extent, closed is not None)
     low, high = _curve_box(curve)
     motion = sim.positions.reshape(-1, 2)
     inset = ax.inset_axes(_inset_bounds(ax, motion[np.all(np.isfinite(motion), axis=1)], curve),
@@ -148,8 +147,8 @@ def _draw_inset(ax: Axes, sim: Simulation, closed: bool | None, target: np.ndarr
         spine.set_color(_FAINT)
     if closed is not None:
         _draw_path(inset, path, size, closed=closed)
-    if target is not None:
-        _draw_target(inset, target, reached)
+    if samples is not None:
+        _draw_target(inset, samples)
     ax.indicate_inset_zoom(inset, edgecolor=_FAINT, alpha=0.8)
     return inset
 

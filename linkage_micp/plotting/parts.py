@@ -10,11 +10,15 @@ import numpy as np
 
 from ..kinematics import Simulation
 from ..linkage import FIXED, Linkage
-from .scene import _CRANK, _FAIL, _FAINT, _GROUND, _JOINT_ZORDER, _MAX_TARGET_LABELS, _PATH, _PATH_ZORDER, _PLATE, _ROD, _ROD_ZORDER, _TARGET, _closed, _failing_node, _triangles
+from .scene import _CRANK, _FAIL, _FAINT, _GROUND, _JOINT_ZORDER, _MAX_TARGET_LABELS, _PATH, _PATH_ZORDER, _PLATE, _ROD, _ROD_ZORDER, _TARGET, _Samples, _closed, _failing_node, _triangles
 
 if TYPE_CHECKING:
     from matplotlib.artist import Artist
     from matplotlib.axes import Axes
+
+
+_EFFECTOR_GID = "end-effector"
+"""The ``gid`` of the end effector's marker in a pose, by which a figure or frame can be read back."""
 
 
 # -- static parts -----------------------------------------------------------------------------
@@ -60,19 +64,20 @@ def _draw_path(ax: Axes, path: np.ndarray, size: float, closed: bool) -> None:
                     arrowprops={"arrowstyle": "-|>", "color": _PATH, "lw": 1.8, "mutation_scale": 14})
 
 
-def _draw_target(ax: Axes, target: np.ndarray, reached: np.ndarray | None,
-                 numbered: bool = True) -> None:
-    """Target points, numbered lightly (``numbered``); whiskers to ``reached`` (``E(t_d)``) when given."""
-    from matplotlib.collections import LineCollection
-
-    if reached is not None:
-        ok = np.all(np.isfinite(reached), axis=1)
-        ax.add_collection(LineCollection(np.stack([reached[ok], target[ok]], axis=1), colors=_FAINT,
-                                         linewidths=0.8, zorder=_PATH_ZORDER + 1))
-        ax.plot(reached[ok, 0], reached[ok, 1], "o", markersize=3.2, color=_PATH, zorder=_PATH_ZORDER + 1,
-                label=r"end effector at $t_d = 2\pi d/T$")
+def _draw_target(ax: Axes, samples: _Samples, whiskers: bool = True, numbered: bool = True) -> None:
+    """The target: the drawing as a polyline (when there is one), the rows as points, numbered
+    lightly (``numbered``), and with ``whiskers`` each row joined to the end effector at its
+    crank angle (``samples.reached``)."""
+    target = samples.points
+    if samples.drawing is not None:
+        line = _closed(samples.drawing) if samples.closed else samples.drawing
+        ax.plot(line[:, 0], line[:, 1], color=_TARGET, linewidth=1.0, alpha=0.55, zorder=_PATH_ZORDER + 1,
+                label=f"drawing ({len(samples.drawing)} points)")
+    if whiskers:
+        _draw_whiskers(ax, samples, np.ones(len(target), dtype=bool), label=True)
     ax.plot(target[:, 0], target[:, 1], "o", markersize=5, markerfacecolor="white", markeredgecolor=_TARGET,
-            markeredgewidth=1.3, zorder=_PATH_ZORDER + 2, label=f"target ({len(target)} points)")
+            markeredgewidth=1.3, zorder=_PATH_ZORDER + 2,
+            label=f"{'samples' if samples.free else 'target'} ({len(target)} points)")
     if not numbered:
         return
     centroid = target.mean(axis=0)
@@ -82,6 +87,34 @@ def _draw_target(ax: Axes, target: np.ndarray, reached: np.ndarray | None,
         away = away / max(float(np.hypot(*away)), 1e-12) * 9.0  # points, away from the curve's centre
         ax.annotate(str(d), target[d], xytext=away, textcoords="offset points", fontsize=7, color=_TARGET,
                     alpha=0.75, ha="center", va="center", zorder=_PATH_ZORDER + 2)
+
+
+def _draw_whiskers(ax: Axes, samples: _Samples, rows: np.ndarray, label: bool = False) -> list[Artist]:
+    """Whiskers from ``E(t_d)`` to row ``d`` and a dot at ``E(t_d)``, for the ``rows`` (a mask) that assemble."""
+    from matplotlib.collections import LineCollection
+
+    reached, target = samples.reached, samples.points
+    ok = rows & np.all(np.isfinite(reached), axis=1)
+    if not ok.any():
+        return []
+    where = "the matched angles $t_d$" if samples.free else r"$t_d = 2\pi d/T$"
+    lines = ax.add_collection(LineCollection(np.stack([reached[ok], target[ok]], axis=1), colors=_FAINT,
+                                             linewidths=0.8, zorder=_PATH_ZORDER + 1))
+    dots = ax.plot(reached[ok, 0], reached[ok, 1], "o", markersize=3.2, color=_PATH, zorder=_PATH_ZORDER + 1,
+                   label=f"end effector at {where}" if label else None)
+    return [lines, *dots]
+
+
+def _draw_met(ax: Axes, samples: _Samples, met: np.ndarray, now: np.ndarray) -> list[Artist]:
+    """The rows the end effector has met so far in an animation (``met``, a mask): their whiskers,
+    the rows filled, and a ring round the rows met at this very frame (``now``)."""
+    artists = _draw_whiskers(ax, samples, met)
+    for rows, size, face in ((met, 5, _TARGET), (now, 11, "none")):
+        if rows.any():
+            artists += ax.plot(samples.points[rows, 0], samples.points[rows, 1], "o", markersize=size,
+                               markerfacecolor=face, markeredgecolor=_TARGET, markeredgewidth=1.3,
+                               zorder=_PATH_ZORDER + 3)
+    return artists
 
 
 # -- the moving part --------------------------------------------------------------------------
@@ -112,7 +145,7 @@ def _draw_pose(ax: Axes, linkage: Linkage, pose: np.ndarray) -> list[Artist]:
     effector = linkage.end_effector_index
     if placed[effector]:
         artists += ax.plot(*pose[effector], "o", markersize=7.5, markerfacecolor=_PATH, markeredgecolor=_ROD,
-                           markeredgewidth=1.2, zorder=_JOINT_ZORDER + 1)
+                           markeredgewidth=1.2, zorder=_JOINT_ZORDER + 1, gid=_EFFECTOR_GID)
     failing = _failing_node(linkage, pose)
     if failing is not None:
         node = linkage.nodes[failing]

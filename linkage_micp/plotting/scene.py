@@ -4,14 +4,16 @@ motion checked for locking, the drawing's bounds and the axes shaped like it."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import TargetCurveError
-from ..kinematics import DENSE_STEPS, Simulation, simulate
+from ..kinematics import DENSE_STEPS, Simulation, crank_angles, simulate
 from ..linkage import Linkage
+from ..timing import check_timing, match_timing
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -44,6 +46,48 @@ def _target_points(target: ArrayLike | None) -> np.ndarray | None:
     if not np.all(np.isfinite(points)):
         raise TargetCurveError("a target to draw must be finite; remove the NaN/inf rows")
     return points
+
+
+@dataclass(frozen=True)
+class _Samples:
+    """A target as a drawing shows it: its rows, the crank angle of each and the end effector there.
+
+    ``angles`` are ``t_d = 2*pi*d/T`` (timed) or the matched angles of
+    :func:`~linkage_micp.timing.match_timing` (``free``: the rows are ordered points, ``docs/timing.md``);
+    ``reached`` is ``E(t_d)`` ``(T, 2)``, NaN where the linkage does not assemble. ``drawing`` is
+    the full curve drawn as a polyline (closed when ``closed``): under free timing the drawing the
+    samples were taken from, the samples themselves when none is given.
+    """
+
+    points: np.ndarray
+    angles: np.ndarray
+    reached: np.ndarray
+    free: bool
+    closed: bool
+    drawing: np.ndarray | None
+
+    @property
+    def extent(self) -> np.ndarray:
+        """Every drawn target point: the samples and the drawing."""
+        return self.points if self.drawing is None else np.vstack([self.points, self.drawing])
+
+
+def _samples(linkage: Linkage, target: ArrayLike | None, timing: str = "timed", closed: bool = True,
+             drawing: ArrayLike | None = None) -> _Samples | None:
+    """``target`` with the crank angle and end-effector position of each row (``None`` without target)."""
+    check_timing(timing)
+    points = _target_points(target)
+    curve = _target_points(drawing)
+    if points is None:
+        if curve is not None:
+            raise TargetCurveError("a drawing is drawn with the samples taken from it; pass target= as well")
+        return None
+    free = timing == "free"
+    angles = match_timing(linkage, points, closed=closed).angles if free else crank_angles(len(points))
+    reached = simulate(linkage, angles).end_effector_path
+    if free and curve is None:
+        curve = points
+    return _Samples(points, angles, reached, free, bool(closed), curve)
 
 
 def _bounds(linkage: Linkage, sim: Simulation, target: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
