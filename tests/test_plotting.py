@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -299,3 +301,15 @@ def test_a_drawing_without_samples_and_a_bad_timing_are_refused():
         draw_linkage(FOUR_BAR, drawing=_target())
     with pytest.raises(OptionsError, match="timing"):
         draw_linkage(FOUR_BAR, target=_target(), timing="untimed")
+
+
+def test_the_pictures_example_of_the_timing_page_runs(tmp_path, monkeypatch):
+    page = (Path(__file__).resolve().parents[1] / "docs" / "timing.md").read_text()
+    pictures = page[page.index("## Pictures"):page.index("## How the angles are found")]
+    (code,) = re.findall(r"```python\n(.*?)```", pictures, flags=re.S)
+    assert "images/free_timing.png" in pictures and "docs/images/free_timing.png" in code
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "docs" / "images").mkdir(parents=True)
+    exec(compile(code, "timing.md Pictures", "exec"), {})
+    with Image.open(tmp_path / "docs" / "images" / "free_timing.png") as image:
+        assert image.format == "PNG" and image.width > 400

@@ -6,7 +6,10 @@ hatched ground triangles, the crank circle dashed, the end-effector path over on
 arrow for the direction of travel. A target curve (``T`` rows, row ``d`` due at crank angle
 ``t_d = 2*pi*d/T``, ``shared/linkage-format.md``) is drawn as numbered points, each joined by a
 thin whisker to where the end effector actually is at ``t_d``: the correspondence behind the
-trajectory error.
+trajectory error. With ``timing="free"`` (``docs/timing.md``) the rows are ordered samples: the
+full curve they come from (``drawing``) is drawn as a polyline, and each sample is joined to the end
+effector at its matched angle (:func:`~linkage_micp.timing.match_timing`); a GIF's crank then
+passes every sample at its matched angle (those angles are frames) and marks it met.
 
 Figures read well whatever the mechanism's shape: the figure follows the drawing's aspect ratio,
 the legend sits under the axes in as many columns as fit (constrained layout reserves its room),

@@ -125,9 +125,10 @@ def animate(
     angle ``2*pi*i/frames``. With ``timing="free"`` the target is drawn as in
     :func:`~linkage_micp.plotting.draw_linkage` (the ``drawing`` as a polyline, the samples as
     points) and the samples' matched angles are frames too (``frames + T`` frames at most): the
-    crank passes each sample at its matched angle, where it is marked met, with its whisker. A linkage that locks is drawn as far as it assembles in every frame.
-    The static parts are rendered once and the moving ones blitted onto them (what matplotlib's
-    ``PillowWriter`` does, without redrawing the axes every frame); pillow writes the looping GIF.
+    crank passes each sample at its matched angle, where it is marked met, with its whisker. A
+    linkage that locks is drawn as far as it assembles in every frame. The static parts are
+    rendered once and the moving ones blitted onto them (what matplotlib's ``PillowWriter`` does,
+    without redrawing the axes every frame); pillow writes the looping GIF.
     """
     from PIL import Image
 

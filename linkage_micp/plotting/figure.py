@@ -40,13 +40,13 @@ def draw_linkage(
     at its sample time ``t_d = 2*pi*d/T``. With ``timing="free"`` (``docs/timing.md``) the rows are
     ordered samples: each is joined to the end effector at its matched angle
     (:func:`~linkage_micp.timing.match_timing`, ``closed`` as there), and the full target curve
-    ``drawing`` (the samples when not given) is drawn as a polyline, closed when ``closed``. The path is simulated at ``path_steps`` crank angles;
-    a linkage that locks (checked at ``DENSE_STEPS`` crank angles) gets the failure drawn and
-    ``locks at t = ... (node ...)`` in the title. When the path and target span less than
-    ``_INSET_BELOW`` (0.3) of the drawing, an inset (``ax.child_axes[0]``) zooms on them.
-    Without ``ax`` a new figure (Agg canvas, constrained layout) is made, shaped like the drawing.
-    Joint labels are placed by their extents, so the figure's layout is run
-    (``draw_without_rendering``) before they are added.
+    ``drawing`` (the samples when not given) is drawn as a polyline, closed when ``closed``. The
+    path is simulated at ``path_steps`` crank angles; a linkage that locks (checked at
+    ``DENSE_STEPS`` crank angles) gets the failure drawn and ``locks at t = ... (node ...)`` in the
+    title. When the path and target span less than ``_INSET_BELOW`` (0.3) of the drawing, an inset
+    (``ax.child_axes[0]``) zooms on them. Without ``ax`` a new figure (Agg canvas, constrained
+    layout) is made, shaped like the drawing. Joint labels are placed by their extents, so the
+    figure's layout is run (``draw_without_rendering``) before they are added.
     """
     samples = _samples(linkage, target, timing, closed, drawing)
     extent = None if samples is None else samples.extent

@@ -10,7 +10,8 @@ import numpy as np
 
 from ..kinematics import Simulation
 from ..linkage import FIXED, Linkage
-from .scene import _CRANK, _FAIL, _FAINT, _GROUND, _JOINT_ZORDER, _MAX_TARGET_LABELS, _PATH, _PATH_ZORDER, _PLATE, _ROD, _ROD_ZORDER, _TARGET, _Samples, _closed, _failing_node, _triangles
+from .scene import (_CRANK, _FAIL, _FAINT, _GROUND, _JOINT_ZORDER, _MAX_TARGET_LABELS, _PATH, _PATH_ZORDER, _PLATE,
+                    _ROD, _ROD_ZORDER, _TARGET, _Samples, _closed, _failing_node, _triangles)
 
 if TYPE_CHECKING:
     from matplotlib.artist import Artist
