@@ -48,7 +48,6 @@ from linkage_micp.linkage import Linkage
 from linkage_micp.synthesis import synthesize
 from linkage_micp.target import load_target, save_target
 from linkage_micp.timing import match_timing
-from linkage_micp.verify import verify
 
 STEM = "untimed"
 DIGITIZED = TARGETS / "digitized"
@@ -131,8 +130,9 @@ def make_targets(folder: Path = DIGITIZED) -> list[Path]:
 # -- runs -----------------------------------------------------------------------------------------
 def _solve(name: str, points: np.ndarray, K: int, budget: float, seed: int, timing: str, save: Path,
            S: int | None = None) -> dict[str, Any]:
-    """One synthesis of ``points``; its answer saved to ``save`` and scored (``verify`` under the
-    run's timing, on the samples it used)."""
+    """One synthesis of ``points``; its answer saved to ``save`` and scored by the synthesis's own
+    :func:`~linkage_micp.verify.verify` verdict (timed: every row; free: the samples it used, at
+    their matched angles)."""
     extra = {} if S is None else {"pieces": S}
     result, wall = timed(synthesize, points, max_nodes=K, time_limit=budget, seed=seed, timing=timing, **extra)
     row: dict[str, Any] = {"target": name, "K": K, "timing": timing, "wall": wall, "rows": len(points),
@@ -140,7 +140,7 @@ def _solve(name: str, points: np.ndarray, K: int, budget: float, seed: int, timi
                            "nodes": None}
     if result.linkage is None:
         return row
-    v = verify(result.linkage, result.samples, timing=timing)
+    v = result.verification
     row.update(linkage=relative(result.linkage.save(save)), rms_rel=_num(v.error.rms_rel), valid=bool(v.valid),
                nodes=len(result.linkage.nodes), reasons=list(v.reasons))
     return row
