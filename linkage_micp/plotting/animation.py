@@ -25,6 +25,7 @@ if TYPE_CHECKING:
 
 __all__ = ["animate"]
 
+
 class _Scene(NamedTuple):
     """A one-cycle animation: its axes, ``draw(i)`` that puts frame ``i`` on them, and the crank
     angle of every frame."""
@@ -44,9 +45,8 @@ def _frame_steps(frames: int, substeps: int, samples: _Samples | None) -> tuple[
     path = crank_angles(frames * substeps)
     if samples is None or not samples.free:
         return path, np.arange(frames) * substeps
-    met = np.mod(samples.angles, 2 * math.pi)
-    steps = np.unique(np.concatenate([path, met]))
-    return steps, np.searchsorted(steps, np.unique(np.concatenate([path[::substeps], met])))
+    steps = np.unique(np.concatenate([path, samples.in_turn]))
+    return steps, np.searchsorted(steps, np.unique(np.concatenate([path[::substeps], samples.in_turn])))
 
 
 def _animation_scene(
@@ -83,7 +83,7 @@ def _animation_scene(
                     bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1.5})
     shown: list[Artist] = []
     avoid: list[Bbox] = []   # the static texts, which joint labels keep clear of (measured once)
-    met = None if samples is None or not samples.free else np.mod(samples.angles, 2 * math.pi)
+    met = None if samples is None or not samples.free else samples.in_turn
 
     def draw(frame: int) -> list[Artist]:
         for artist in shown:

@@ -67,6 +67,11 @@ class _Samples:
     drawing: np.ndarray | None
 
     @property
+    def in_turn(self) -> np.ndarray:
+        """``angles`` modulo ``2*pi``: where in one turn from ``t = 0`` each row is met."""
+        return np.mod(self.angles, 2 * math.pi)
+
+    @property
     def extent(self) -> np.ndarray:
         """Every drawn target point: the samples and the drawing."""
         return self.points if self.drawing is None else np.vstack([self.points, self.drawing])
