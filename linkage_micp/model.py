@@ -7,8 +7,13 @@ it unsolved. The model carries:
 
 * ``model.normalization`` (user units -> normalized units), ``model.micp_options`` (the
   :class:`MICPOptions`), ``model.target_unit`` (the normalized target, ``(T, 2)``);
+* ``mechanism`` (:class:`~linkage_micp.blocks.mechanism.Mechanism`): the mechanism's variables
+  shared with the refinement model (poses ``N``, crank centre ``c``, node binaries ``U``, ``F``,
+  with the "sector" relaxation the crank radius ``r`` and rod lengths ``L[i, s]``, and the
+  normalization ``scale``, ``offset``); design constraints and users' blocks are written
+  against it;
 * one named block per idea of the paper, also listed in ``model.handles``:
-  ``state`` (Eq. state, positions ``N``), ``connectivity`` (Eq. connectivity), ``influence``
+  ``state`` (Eq. state, on the mechanism's ``U``, ``F``, ``N``), ``connectivity`` (Eq. connectivity), ``influence``
   (Eq. balance), ``drive`` (Eq. balance2), ``rods`` (Eq. distanceDef), ``lengths``
   (constant rod lengths, see below), ``crank`` (Eq. rotation, Eq. distanceDefMotor),
   ``sectors`` (Eq. sectorFinal, indexed by ``(node, sample)``, each holding ``.cone``),
@@ -35,7 +40,7 @@ left half of the box and solve::
     import pyomo.environ as pyo
     from linkage_micp.model import MICPOptions, build_model
     m = build_model(target, MICPOptions(max_nodes=4))
-    m.centre_left = pyo.Constraint(expr=m.crank.c[0] <= 0.0)   # normalized units
+    m.centre_left = pyo.Constraint(expr=m.mechanism.c[0] <= 0.0)   # normalized units
     result = solve(m, solver="highs", time_limit=60)             # linkage_micp.solve
 
 Every option of :class:`MICPOptions` is a switch for ablation studies.
@@ -59,6 +64,7 @@ from linkage_micp.blocks.crank_order import CrankOrder
 from linkage_micp.blocks.distance import RodVectors
 from linkage_micp.blocks.equidistance import Equidistance
 from linkage_micp.blocks.flow import InfluenceFlow, MotorFlow
+from linkage_micp.blocks.mechanism import Mechanism
 from linkage_micp.blocks.min_length import MinLength
 from linkage_micp.blocks.rod_length import RodLengthSectors
 from linkage_micp.blocks.objective import TrajectoryObjective
@@ -84,7 +90,7 @@ ANCHOR_CUTS = ("fixed", "all", "none")
 ANCHOR_PRECISION = 0.01
 """The anchor bounds are computed to ``ANCHOR_PRECISION * weight`` (finer cannot change a proof)."""
 
-HANDLES = ("state", "connectivity", "influence", "drive", "rods", "lengths", "min_length",
+HANDLES = ("mechanism", "state", "connectivity", "influence", "drive", "rods", "lengths", "min_length",
            "crank", "crank_min_length", "crank_length", "crank_order", "orientation", "sectors", "objective",
            "anchor")
 """Names of the model's blocks; ``model.handles`` holds those the chosen options build."""
@@ -351,6 +357,7 @@ def _add_sector_lengths(m: pyo.ConcreteModel, options: MICPOptions) -> None:
                                       sectors=options.length_sector_pairs, facets=options.length_facets,
                                       bound=2 * options.box, min_length=options.min_length)
     m.crank.squares.deactivate()
+    m.mechanism.bind_lengths(m.crank_length.L, {key: m.lengths[key].rod.L for key in m.rods.rods})
     if options.timing == "free":
         m.crank_order = CrankOrder(choices=m.crank_length.choice, turning=m.crank.g, sos=options.sos)
 
@@ -400,15 +407,15 @@ def build_model(target: ArrayLike, options: MICPOptions | None = None, *,
     m.normalization = norm
     m.micp_options = options
     m.target_unit = unit
-    m.state = NodeState(nodes=K, samples=T, box=B,
-                        symmetry_breaking=options.symmetry_breaking and not options.kinds)
+    m.mechanism = Mechanism(nodes=K, samples=T, box=B, scale=norm.scale, offset=norm.offset)
+    m.state = NodeState(mechanism=m.mechanism, symmetry_breaking=options.symmetry_breaking and not options.kinds)
     m.connectivity = Connectivity(used=m.state.U, fixed=m.state.F)
     flow_args = dict(used=m.state.U, fixed=m.state.F, connection=m.connectivity.C)
     m.influence = InfluenceFlow(**flow_args)
     m.drive = MotorFlow(**flow_args)
     m.rods = RodVectors(positions=m.state.N, parents=m.connectivity.P, used=m.state.U,
                         fixed=m.state.F, box=B)
-    m.crank = CrankRotation(positions=m.state.N, node=0, box=B, breakpoints=S, sos=options.sos,
+    m.crank = CrankRotation(positions=m.mechanism.N, centre=m.mechanism.c, node=0, box=B, breakpoints=S, sos=options.sos,
                             all_samples=not options.motor_square_sample0, rotation=options.timing == "timed")
     _on_time(m, "rod vectors and crank")
     m.orientation = pyo.Var(range(2, K), within=pyo.Binary, initialize=1)

@@ -72,7 +72,7 @@ def test_topology_option_pins_the_binaries():
 def test_model_structure_and_statistics():
     target = four_bar_target(6)
     m = build_model(target, MICPOptions(max_nodes=4))
-    assert set(m.handles) == {"state", "connectivity", "influence", "drive", "rods", "lengths",
+    assert set(m.handles) == {"mechanism", "state", "connectivity", "influence", "drive", "rods", "lengths",
                               "crank", "crank_length", "orientation", "sectors", "objective", "anchor"}
     assert "anchor" not in build_model(target, MICPOptions(max_nodes=4, anchor_cuts="none")).handles
     assert m.target_unit.shape == (6, 2)

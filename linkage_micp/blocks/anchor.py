@@ -37,7 +37,7 @@ from pyomo.common.config import ConfigDict, ConfigValue, NonNegativeFloat, NonNe
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, Reference
 
-from linkage_micp.blocks.sos import parse_options
+from linkage_micp.blocks.base import parse_options
 from linkage_micp.errors import OptionsError
 
 __all__ = ["EndEffectorAnchorCuts", "EndEffectorAnchorCutsData"]

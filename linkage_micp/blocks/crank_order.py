@@ -40,7 +40,8 @@ from pyomo.common.config import ConfigDict, ConfigValue, In
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, Var, value
 
-from linkage_micp.blocks.sos import LogChoiceData, LogSOS1, label, parse_options
+from linkage_micp.blocks.base import label, parse_options
+from linkage_micp.blocks.sos import LogChoiceData, LogSOS1
 from linkage_micp.errors import OptionsError
 
 __all__ = ["CrankOrder", "CrankOrderData"]

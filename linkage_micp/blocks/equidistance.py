@@ -29,7 +29,7 @@ from pyomo.common.config import Bool, ConfigDict, ConfigValue, In, PositiveFloat
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Block, Constraint, Reference, Var
 
-from linkage_micp.blocks.sos import parse_options
+from linkage_micp.blocks.base import parse_options
 from linkage_micp.blocks.squares import DEFAULT_TANGENTS, SquareLowerBound, SquareUpperPWL
 
 __all__ = ["Equidistance", "EquidistanceData"]

@@ -12,7 +12,7 @@ from pyomo.common.config import ConfigDict, ConfigValue, NonNegativeFloat
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Reference
 
-from linkage_micp.blocks.sos import parse_options
+from linkage_micp.blocks.base import parse_options
 
 __all__ = ["MinLength", "MinLengthData"]
 

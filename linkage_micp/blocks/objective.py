@@ -30,7 +30,7 @@ from pyomo.common.config import ConfigDict, ConfigValue, In, NonNegativeFloat, N
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, NonNegativeReals, Objective, Reference, Var, minimize, value
 
-from linkage_micp.blocks.sos import parse_options
+from linkage_micp.blocks.base import parse_options
 from linkage_micp.blocks.squares import DEFAULT_TANGENTS
 from linkage_micp.errors import OptionsError
 

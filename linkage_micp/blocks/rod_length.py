@@ -56,7 +56,8 @@ from pyomo.common.config import ConfigDict, ConfigValue, In, NonNegativeFloat, P
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, Var, value
 
-from linkage_micp.blocks.sos import LogChoice, LogChoiceData, label, parse_options
+from linkage_micp.blocks.base import label, parse_options
+from linkage_micp.blocks.sos import LogChoice, LogChoiceData
 from linkage_micp.errors import OptionsError
 
 __all__ = ["RodLengthSectors", "RodLengthSectorsData", "inner_error", "outer_error"]

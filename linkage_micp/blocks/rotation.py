@@ -28,7 +28,7 @@ from pyomo.common.config import Bool, ConfigDict, ConfigValue, In, NonNegativeIn
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Binary, Block, Constraint, Expression, Reference, Var
 
-from linkage_micp.blocks.sos import parse_options
+from linkage_micp.blocks.base import parse_options
 from linkage_micp.blocks.squares import SquareUpperPWL
 
 __all__ = ["CrankRotation", "CrankRotationData"]
@@ -84,8 +84,9 @@ def _radius_upper(b, d):
 class CrankRotationData(BlockData):
     """Eq. rotation: ``N_0^{d+1} - c = R(+-2 pi/T) (N_0^d - c)``, exact linear big-M.
 
-    Usage: ``m.crank = CrankRotation(positions=m.state.N, node=0, box=B, breakpoints=9,
-    sos="log", all_samples=False, rotation=True)``. Components: ``c[a]`` (crank centre, in ``[-B, B]``),
+    Usage: ``m.crank = CrankRotation(positions=m.mechanism.N, centre=m.mechanism.c, node=0, box=B,
+    breakpoints=9, sos="log", all_samples=False, rotation=True)``. Components: ``c[a]`` (crank
+    centre, in ``[-B, B]``; a Reference to ``centre`` when given, else a Var of its own),
     ``g`` (1 = counter-clockwise), ``V[d, a]`` (crank rod expression), ``big_m``, constraints
     ``ccw_*``, ``cw_*``, ``squares[d, a].pwl`` and ``radius_upper[d]`` (upper bound of
     ``|V^d|^2``) for the bounded samples.
@@ -105,13 +106,16 @@ class CrankRotationData(BlockData):
                                            description="the fixed steps R(+-2 pi/T) between samples "
                                                        "(False: free timing)"))
 
-    def build(self, *args, positions, **options) -> None:
+    def build(self, *args, positions, centre=None, **options) -> None:
         self.config = cfg = parse_options(self, self.CONFIG, options)
         self.N = Reference(positions)
         self.samples = sorted({d for (i, d, _) in self.N.keys() if i == cfg.node})
         theta = 2 * math.pi / len(self.samples)
         self.big_m = 2 * cfg.box * (1 + abs(math.cos(theta)) + abs(math.sin(theta)))
-        self.c = Var(AXES, bounds=(-cfg.box, cfg.box), initialize=0.0)
+        if centre is None:
+            self.c = Var(AXES, bounds=(-cfg.box, cfg.box), initialize=0.0)
+        else:
+            self.c = Reference(centre)
         self.g = Var(within=Binary, initialize=1)
         self.V = Expression(self.samples, AXES, rule=_arm)
         if cfg.rotation:

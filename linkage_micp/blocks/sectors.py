@@ -42,7 +42,8 @@ from pyomo.contrib.fbbt.fbbt import compute_bounds_on_expr
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression
 
-from linkage_micp.blocks.sos import LogChoice, label, parse_options
+from linkage_micp.blocks.base import label, parse_options
+from linkage_micp.blocks.sos import LogChoice
 from linkage_micp.errors import OptionsError
 
 __all__ = ["SectorCone", "SectorConeData", "guaranteed_angle_range", "sector_cones"]

@@ -31,14 +31,13 @@ one block per index, add them from a module-level ``Block(m.I, rule=...)`` rule 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
 from typing import Any
 
 from pyomo.common.config import ConfigDict, ConfigValue, In, PositiveInt
 from pyomo.core.base.block import BlockData, declare_custom_block
-from pyomo.core.base.indexed_component import IndexedComponent
 from pyomo.environ import Binary, Constraint, Expression, SOSConstraint, Var, value
 
+from linkage_micp.blocks.base import label, parse_options, var_list
 from linkage_micp.encodings import (
     Code,
     LogBranching,
@@ -56,43 +55,7 @@ __all__ = [
     "LogSOS1Data",
     "LogSOS2",
     "LogSOS2Data",
-    "label",
-    "parse_options",
-    "var_list",
 ]
-
-
-def label(block: BlockData) -> str:
-    """``LogSOS2 'm.sos'``: the block's component class and name, for error messages."""
-    kind = type(block.parent_component()).__name__
-    return f"{kind.removeprefix('Scalar').removeprefix('Indexed')} '{block.name}'"
-
-
-def parse_options(block: BlockData, config: ConfigDict, options: Mapping[str, Any]) -> ConfigDict:
-    """Validate a block's keyword options against ``config``; raise :class:`OptionsError`."""
-    try:
-        return config(dict(options))
-    except ValueError as err:
-        raise OptionsError(
-            f"{label(block)}: {err}. "
-            f"Valid options: {', '.join(config.keys())}"
-        ) from err
-
-
-def var_list(block: BlockData, option: str, items: Any) -> tuple:
-    """The variables of ``items`` (an indexed Var in index order, or an iterable of VarData)."""
-    if isinstance(items, IndexedComponent):
-        items = list(items.values())
-    elif not isinstance(items, Iterable):
-        items = [items]
-    items = tuple(items)
-    for v in items:
-        if not getattr(v, "is_variable_type", lambda: False)():
-            raise OptionsError(
-                f"{label(block)}: option {option!r} must hold variables, "
-                f"got {v!r}; pass a Var or a list of VarData"
-            )
-    return items
 
 
 def _binaries(block: BlockData, given: Any, n_bits: int) -> tuple:

@@ -24,7 +24,8 @@ from pyomo.common.config import ConfigDict, ConfigValue, In, PositiveInt
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, Var
 
-from linkage_micp.blocks.sos import LogSOS2, label, parse_options
+from linkage_micp.blocks.base import label, parse_options
+from linkage_micp.blocks.sos import LogSOS2
 from linkage_micp.encodings import breakpoints
 from linkage_micp.errors import OptionsError
 

@@ -23,27 +23,15 @@ from __future__ import annotations
 
 from pyomo.common.config import Bool, ConfigDict, ConfigValue, PositiveFloat, PositiveInt
 from pyomo.core.base.block import BlockData, declare_custom_block
-from pyomo.environ import Binary, Constraint, Expression, Var
+from pyomo.environ import Constraint, Reference
 
-from linkage_micp.blocks.sos import parse_options
+from linkage_micp.blocks.base import parse_options, record
+from linkage_micp.blocks.mechanism import Mechanism, Start
+from linkage_micp.errors import OptionsError
 
-__all__ = ["NodeState", "NodeStateData", "movable_expr"]
+__all__ = ["NodeState", "NodeStateData"]
 
 AXES = (0, 1)
-
-
-def _at_least_three(value: object) -> int:
-    count = int(value)  # type: ignore[call-overload]
-    if count != value or count < 3:
-        raise ValueError(f"nodes must be an integer >= 3 (motor, a fixed pivot, end effector), got {value!r}")
-    return count
-
-
-def movable_expr(block: BlockData, i: int):
-    """``U_i - F_i``: 1 exactly when node ``i`` is used and movable (the motor is never movable)."""
-    if i == 0:
-        return 0
-    return block.U[i] - block.F[i]
 
 
 def _fixed_used(b, i):
@@ -86,33 +74,42 @@ def _fixed_order(b, i):
 class NodeStateData(BlockData):
     """Eq. state: ``U_i`` (used) and ``F_i`` (fixed) binaries, ``F_i <= U_i``, positions ``N``.
 
-    Usage: ``m.state = NodeState(nodes=K, samples=T, box=B, symmetry_breaking=True)``.
-    Components: ``U``, ``F`` (binaries per node), ``N[i, d, a]`` (positions), ``movable[i]``
+    Usage: ``m.state = NodeState(mechanism=m.mechanism, symmetry_breaking=True)`` (or
+    ``NodeState(nodes=K, samples=T, box=B)``, which declares a :class:`Mechanism` of its own as
+    ``.mechanism``). Components: ``U``, ``F`` (binaries per node), ``N[i, d, a]`` (positions),
+    References to the mechanism's variables, ``movable[i]``
     (expression ``U_i - F_i``), constraints ``fixed_used``, ``still_*``, ``unused_*`` and, with
     symmetry breaking, ``used_order``, ``fixed_order``.
     """
 
     CONFIG = ConfigDict()
-    CONFIG.declare("nodes", ConfigValue(domain=_at_least_three, description="K, the number of nodes"))
-    CONFIG.declare("samples", ConfigValue(domain=PositiveInt, description="T, the number of samples"))
+    CONFIG.declare("mechanism", ConfigValue(default=None,
+                                            description="the model's Mechanism block (default: one of its own)"))
+    CONFIG.declare("nodes", ConfigValue(default=None, description="K, the number of nodes (without mechanism)"))
+    CONFIG.declare("samples", ConfigValue(default=None, domain=PositiveInt,
+                                          description="T, the number of samples (without mechanism)"))
     CONFIG.declare("box", ConfigValue(default=1.5, domain=PositiveFloat,
-                                      description="B: positions live in [-B, B]^2"))
+                                      description="B: positions live in [-B, B]^2 (without mechanism)"))
     CONFIG.declare("symmetry_breaking", ConfigValue(default=True, domain=Bool,
                                                     description="node 1 fixed, fixed nodes first, unused last"))
 
     def build(self, *args, **options) -> None:
-        self.config = cfg = parse_options(self, self.CONFIG, options)
-        if cfg.nodes is None or cfg.samples is None:
-            raise ValueError(f"{self.name}: NodeState needs nodes=K and samples=T")
+        cfg = parse_options(self, self.CONFIG, options)
+        mech = cfg.mechanism
+        if mech is None:
+            if cfg.nodes is None or cfg.samples is None:
+                raise OptionsError(f"{self.name}: NodeState needs mechanism=m.mechanism, or nodes=K and samples=T")
+            self.mechanism = mech = Mechanism(nodes=cfg.nodes, samples=cfg.samples, box=cfg.box)
+        if mech.topology_fixed:
+            raise OptionsError(f"{self.name}: NodeState states Eq. state on the binaries of an MICP; the "
+                               "mechanism given has a fixed topology (kinds=...)")
+        cfg.nodes, cfg.samples, cfg.box = mech.config.nodes, mech.config.samples, mech.config.box
+        self.config = cfg
         nodes, samples = range(cfg.nodes), range(cfg.samples)
-        self.U = Var(nodes, within=Binary)
-        self.F = Var(nodes, within=Binary)
-        self.N = Var(nodes, samples, AXES, bounds=(-cfg.box, cfg.box), initialize=0.0)
-        end = cfg.nodes - 1
-        for i in (0, end):
-            self.U[i].fix(1)
-            self.F[i].fix(0)
-        self.movable = Expression(nodes, rule=movable_expr)
+        self.U = Reference(mech.U)
+        self.F = Reference(mech.F)
+        self.N = Reference(mech.N)
+        self.movable = Reference(mech.movable)
         self.fixed_used = Constraint(nodes, rule=_fixed_used)
         self.still_upper = Constraint(nodes, samples, AXES, rule=_still_upper)
         self.still_lower = Constraint(nodes, samples, AXES, rule=_still_lower)
@@ -123,6 +120,12 @@ class NodeStateData(BlockData):
             self.F[1].fix(1)
             self.used_order = Constraint(_middle_pairs(self), rule=_used_order)
             self.fixed_order = Constraint(_middle_pairs(self), rule=_fixed_order)
+        record(self)
+
+    def assign(self, start: Start) -> None:
+        """Write the start onto a mechanism of the block's own (the model's is assigned itself)."""
+        if self.component("mechanism") is not None:
+            self.mechanism.assign(start)
 
     @property
     def nodes(self) -> range:

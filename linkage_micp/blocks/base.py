@@ -1,0 +1,102 @@
+"""What every library block shares: its options, its label, and the record of what it built.
+
+A library block is a ``declare_custom_block(name, rule="build")`` component (Pyomo's default
+ctype, so every solver interface sees it) whose keyword options are declared in a ``CONFIG``
+(:class:`~pyomo.common.config.ConfigDict`, one domain-checked :class:`ConfigValue` each) and
+checked by :func:`parse_options`; a bad option raises :class:`~linkage_micp.errors.OptionsError`
+naming the block and the valid options. One option name per kind of choice: ``method`` (how a
+formulation is encoded, e.g. ``"log"`` or ``"native"``).
+
+After building, :func:`record` stores on the block what it built (``block.record``, a
+:class:`BuildRecord`: its own variables, constraints, binaries, and the method actually used,
+never "auto"), in the manner of linopy's formulation handles. A block that owns variables of the
+mechanism (or any of its own) can implement ``assign(start)``: write a MIP start (a
+:class:`~linkage_micp.blocks.mechanism.Start`, model units) onto its own variables;
+:func:`linkage_micp.extract.set_start` calls it on every block that has it and leaves the others
+to the solver.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from pyomo.common.config import ConfigDict
+from pyomo.core.base.block import BlockData
+from pyomo.core.base.indexed_component import IndexedComponent
+from pyomo.environ import Constraint, SOSConstraint, Var
+
+from linkage_micp.errors import OptionsError
+
+__all__ = ["BuildRecord", "label", "parse_options", "record", "var_list"]
+
+
+def label(block: BlockData) -> str:
+    """``LogSOS2 'm.sos'``: the block's component class and name, for error messages."""
+    kind = type(block.parent_component()).__name__
+    return f"{kind.removeprefix('Scalar').removeprefix('Indexed')} '{block.name}'"
+
+
+def parse_options(block: BlockData, config: ConfigDict, options: Mapping[str, Any]) -> ConfigDict:
+    """Validate a block's keyword options against ``config``; raise :class:`OptionsError`."""
+    try:
+        return config(dict(options))
+    except ValueError as err:
+        raise OptionsError(
+            f"{label(block)}: {err}. "
+            f"Valid options: {', '.join(config.keys())}"
+        ) from err
+
+
+def var_list(block: BlockData, option: str, items: Any) -> tuple:
+    """The variables of ``items`` (an indexed Var in index order, or an iterable of VarData)."""
+    if isinstance(items, IndexedComponent):
+        items = list(items.values())
+    elif not isinstance(items, Iterable):
+        items = [items]
+    items = tuple(items)
+    for v in items:
+        if not getattr(v, "is_variable_type", lambda: False)():
+            raise OptionsError(
+                f"{label(block)}: option {option!r} must hold variables, "
+                f"got {v!r}; pass a Var or a list of VarData"
+            )
+    return items
+
+
+@dataclass(frozen=True)
+class BuildRecord:
+    """What one block built (its own components, sub-blocks included; References not counted).
+
+    ``variables``: variables it declared; ``binaries``: how many of them are binary and free;
+    ``constraints``: constraints (SOS constraints included); ``method``: the encoding used
+    (e.g. "log", "native", "sector"), or None for a block with a single form.
+    """
+
+    variables: int
+    binaries: int
+    constraints: int
+    method: str | None = None
+
+
+def _own(block: BlockData, ctype) -> list:
+    """Data objects of ``ctype`` that ``block`` (and its sub-blocks) declared itself."""
+    out = []
+    for component in block.component_objects(ctype, descend_into=True):
+        if not component.is_reference():
+            out.extend(component.values())
+    return out
+
+
+def record(block: BlockData, method: str | None = None) -> BuildRecord:
+    """Count what ``block`` built, store it as ``block.record`` and return it."""
+    variables = _own(block, Var)
+    built = BuildRecord(
+        variables=len(variables),
+        binaries=sum(1 for v in variables if v.is_binary() and not v.fixed),
+        constraints=len(_own(block, Constraint)) + len(_own(block, SOSConstraint)),
+        method=method,
+    )
+    block.record = built
+    return built
