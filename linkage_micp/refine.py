@@ -23,7 +23,11 @@ Model names (for ``extra`` callbacks; every quantity is in normalized units, a u
 
 - ``m.D`` samples ``0..T-1``; ``m.NODE`` node indices (the linkage's order); ``m.XY`` = {0, 1};
 - ``m.N[i, d, k]`` coordinate ``k`` (0 = x, 1 = y) of node ``i`` at sample ``d``;
-- ``m.c[k]`` crank centre; ``m.r`` crank radius; ``m.L[p, i]`` length of rod ``(p, i)``
+- ``m.mechanism``: the :class:`~linkage_micp.blocks.mechanism.Mechanism` block of the MICP's
+  names (poses ``N``, crank centre ``c``, radius ``r``, rod lengths ``L``, topology Params ``U``,
+  ``F``, normalization), so that a constraint written against it holds in both models; ``m.N``,
+  ``m.c`` and ``m.L`` are References to its variables;
+- ``m.c[k]`` crank centre; ``m.mechanism.r`` crank radius; ``m.L[p, i]`` length of rod ``(p, i)``
   (``m.ROD`` lists the rods as in ``Linkage.rods``);
 - ``m.e[d, k]`` the end effector's residual at sample ``d``;
 - sets ``m.FIXED`` (fixed-node indices) and ``m.DYAD`` (``(i, p1, p2)`` per movable node);
@@ -62,6 +66,7 @@ from numpy.typing import ArrayLike
 from .errors import OptionsError
 from .kinematics import TrajectoryError, crank_angles, simulate, trajectory_error
 from .linkage import FIXED, Linkage
+from .blocks.mechanism import Mechanism
 from .nlp import NLPResult, solve_nlp
 from .target import Normalization, check_target, normalize
 from .timing import MatchedTiming, check_timing, match_timing
@@ -127,7 +132,7 @@ def _crank_step_rule(m, d, k):
 
 def _crank_radius_rule(m):
     """``|N_m^0 - c|^2 = r^2``."""
-    return sum((m.N[pe.value(m.motor_node), 0, k] - m.c[k]) ** 2 for k in m.XY) == m.r**2
+    return sum((m.N[pe.value(m.motor_node), 0, k] - m.c[k]) ** 2 for k in m.XY) == m.mechanism.r**2
 
 
 def _half_unit_rule(m, d):
@@ -198,6 +203,7 @@ def build_refine_model(
     box: float | None,
     min_length: float,
     timing: str = "timed",
+    frame: Normalization | None = None,
 ) -> pe.ConcreteModel:
     """The Eq. NLP model for ``linkage``'s topology and a normalized ``target`` ``(T, 2)``.
 
@@ -205,7 +211,8 @@ def build_refine_model(
     ``m.step`` (``direction * 2*pi/T``) and the orientations, not the variables' values.
     ``timing="free"`` replaces the fixed crank steps by ordered angle variables (module docstring).
     ``box`` bounds every coordinate of ``m.N`` and ``m.c`` to ``[-box, box]``; ``min_length``
-    is the lower bound of ``m.r`` and ``m.L``.
+    is the lower bound of the crank radius ``m.mechanism.r`` and of ``m.L``. ``frame`` (default:
+    the identity) is the normalization, ``m.scale`` and ``m.offset``.
     """
     count, samples = len(linkage.nodes), len(target)
     dyads = [(i, *pair) for i, pair in enumerate(linkage.parent_indices) if pair is not None]
@@ -228,11 +235,16 @@ def build_refine_model(
     m.target = pe.Param(
         m.D, m.XY, initialize={(d, k): float(target[d, k]) for d in range(samples) for k in (0, 1)}
     )
-    bounds = (None, None) if box is None else (-box, box)
-    m.N = pe.Var(m.NODE, m.D, m.XY, bounds=bounds)
-    m.c = pe.Var(m.XY, bounds=bounds)
-    m.r = pe.Var(bounds=(min_length, None))
-    m.L = pe.Var(m.ROD, bounds=(min_length, None))
+    frame = Normalization(scale=1.0, offset=(0.0, 0.0)) if frame is None else frame
+    m.mechanism = Mechanism(nodes=count, samples=samples, box=box, kinds=[n.kind for n in linkage.nodes],
+                            motor=linkage.motor_index, end_effector=linkage.end_effector_index,
+                            rods=list(linkage.rods), min_length=min_length, scale=frame.scale,
+                            offset=tuple(frame.offset))
+    m.N = pe.Reference(m.mechanism.N)
+    m.c = pe.Reference(m.mechanism.c)
+    m.L = pe.Reference(m.mechanism.L)
+    m.scale = pe.Param(initialize=frame.scale)
+    m.offset = pe.Param(m.XY, initialize={k: float(frame.offset[k]) for k in (0, 1)})
     m.e = pe.Var(m.D, m.XY)
 
     if check_timing(timing) == "timed":
@@ -316,7 +328,7 @@ def _initialize(m: pe.ConcreteModel, linkage: Linkage, positions: np.ndarray) ->
         var.set_value(float(positions[d, ee, k] - pe.value(m.target[d, k])), skip_validation=True)
     for k in m.XY:
         m.c[k].set_value(linkage.motor.center[k], skip_validation=True)
-    m.r.set_value(linkage.motor.radius, skip_validation=True)
+    m.mechanism.r.set_value(linkage.motor.radius, skip_validation=True)
     for p, i in m.ROD:
         node = linkage.nodes[i]
         m.L[p, i].set_value(node.lengths[node.parents.index(linkage.nodes[p].id)], skip_validation=True)
@@ -378,9 +390,8 @@ def _refine_once(
         box=box,
         min_length=min_length,
         timing=timing,
+        frame=frame,
     )
-    m.scale = pe.Param(initialize=frame.scale)
-    m.offset = pe.Param(m.XY, initialize={k: float(frame.offset[k]) for k in (0, 1)})
     _initialize(m, normalized, positions)
     if timing == "free":
         _initialize_angles(m, angles)

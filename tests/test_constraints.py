@@ -180,7 +180,7 @@ def test_micp_start_satisfying_constraints_stays_feasible(constraints):
 
 
 @pytest.mark.parametrize("constraints, where", [
-    ([FixedCentre(3.0, 3.0)], "design_constraints[0].lower"),
+    ([FixedCentre(3.0, 3.0)], "design_constraints[0].pin"),
     ([BoundedRegion(NARROW)], "design_constraints[0].inside"),
     ([ForbiddenRegion(ON_GROUND)], "design_constraints[0].outside"),
     ([RodLengthLimits(max_length=3.0)], "design_constraints[0].upper"),
@@ -326,7 +326,7 @@ def test_micp_fixed_pivot_chooses_a_fixed_node(pivot, broken):
     apply_to_micp(model, [pivot])
     names = [name for name, _ in constraint_violations(model)]
     assert bool(names) == broken
-    assert all(name.startswith(("design_constraints[0].high", "design_constraints[0].low")) for name in names)
+    assert all(name.startswith("design_constraints[0].near") for name in names)
     assert sum(v.value for v in model.design_constraints[0].a.values()) == 1
 
 

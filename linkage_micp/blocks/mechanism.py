@@ -103,14 +103,6 @@ def _movable(b, i):
     return b.U[i] - b.F[i]
 
 
-def _used(b, i):
-    return 0 if b.config.kinds[i] == "unused" else 1
-
-
-def _fixed(b, i):
-    return 1 if b.config.kinds[i] == "fixed" else 0
-
-
 def _bound_length(b, *key):
     return b.bound_lengths[key]
 
@@ -166,8 +158,9 @@ class MechanismData(BlockData):
     def _declare_topology(self, nodes: range) -> None:
         """``U``, ``F``: binaries (motor and end effector pinned used and moving), or Params."""
         if self.config.kinds is not None:
-            self.U = Param(nodes, initialize=lambda b, i: _used(b, i))
-            self.F = Param(nodes, initialize=lambda b, i: _fixed(b, i))
+            kinds = self.config.kinds
+            self.U = Param(nodes, initialize={i: 0 if kinds[i] == "unused" else 1 for i in nodes})
+            self.F = Param(nodes, initialize={i: 1 if kinds[i] == "fixed" else 0 for i in nodes})
             return
         self.U = Var(nodes, within=Binary)
         self.F = Var(nodes, within=Binary)
