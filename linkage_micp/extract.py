@@ -25,7 +25,6 @@ fixed nodes, movable nodes, unused nodes, end effector).
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import replace
 
 import numpy as np
@@ -33,20 +32,19 @@ import pyomo.environ as pyo
 from numpy.typing import ArrayLike
 from pyomo.core.base.block import BlockData
 
-from linkage_micp.blocks.sectors import SectorConeData
-from linkage_micp.blocks.sos import LogSOS1Data, LogSOS2Data
-from linkage_micp.blocks.squares import SquareUpperPWLData
+from linkage_micp.blocks.base import START_TOLERANCE, has_assign, violations
+from linkage_micp.blocks.mechanism import Start
 from linkage_micp.errors import LinkageFormatError
 from linkage_micp.kinematics import crank_angles, simulate, trajectory_error
 from linkage_micp.linkage import Linkage
 from linkage_micp.topology import validate_topology
 
-__all__ = ["constraint_violations", "extract_linkage", "set_start", "start_order"]
+__all__ = ["constraint_violations", "extract_linkage", "set_start", "start_order", "start_violations"]
 
 EXTRACT_DENSE = 720
 """Crank angles of the full-cycle check that ranks the candidate geometries of a solution."""
 
-TOLERANCE = 1e-6
+TOLERANCE = START_TOLERANCE
 """Absolute tolerance of :func:`constraint_violations` (and so of :func:`set_start`)."""
 
 
@@ -164,178 +162,61 @@ def start_order(linkage: Linkage, K: int) -> dict[int, int] | None:
     return order
 
 
-def _set(var, value: float) -> None:
-    """Set a variable's value unless it is fixed (fixed values are the model's, not the start's)."""
-    if not var.fixed:
-        var.set_value(float(value), skip_validation=True)
-
-
 def _parents_in_model(linkage: Linkage, order: dict[int, int]) -> dict[int, tuple[int, int]]:
     return {order[i]: tuple(sorted(order[p] for p in pair))
             for i, pair in enumerate(linkage.parent_indices) if pair is not None}
 
 
-def _route(edges: dict[int, list[int]], start: int, goal) -> list[int] | None:
-    """A path from ``start`` to a node where ``goal(node)`` holds, along ``edges`` (BFS)."""
-    previous, queue = {start: None}, deque([start])
-    while queue:
-        node = queue.popleft()
-        if goal(node):
-            path = [node]
-            while previous[path[-1]] is not None:
-                path.append(previous[path[-1]])
-            return path[::-1]
-        for nxt in edges.get(node, []):
-            if nxt not in previous:
-                previous[nxt] = node
-                queue.append(nxt)
-    return None
+def _start(model: pyo.ConcreteModel, linkage: Linkage, angles: ArrayLike | None) -> Start | None:
+    """``linkage`` (user units) as a :class:`~linkage_micp.blocks.mechanism.Start` of ``model``
+    (model units, MICP node order); None when it has too many nodes or does not assemble."""
+    mech = model.mechanism
+    K, T = len(mech.nodes), len(mech.samples)
+    order = start_order(linkage, K)
+    if order is None:
+        return None
+    unit = model.normalization.linkage_to_unit(linkage)
+    angles = crank_angles(T) if angles is None else np.asarray(angles, dtype=float)
+    sim = simulate(unit, angles)
+    if not sim.assembles or np.isnan(sim.positions).any():
+        return None
+    positions = np.zeros((T, K, 2))
+    for old, new in order.items():
+        positions[:, new] = sim.positions[:, old]
+    return Start(positions=positions, kinds={order[i]: n.kind for i, n in enumerate(linkage.nodes)},
+                 parents=_parents_in_model(linkage, order), centre=np.asarray(unit.motor.center, dtype=float),
+                 direction=unit.motor.direction, angles=angles)
 
 
-def _set_flows(model, parents: dict[int, tuple[int, int]], kinds: dict[int, str]) -> bool:
-    """Route one unit per node: used nodes -> end effector (Eq. balance), motor -> each movable
-    node through movable nodes (Eq. balance2). False when a route does not exist."""
-    end = model.state.config.nodes - 1
-    children: dict[int, list[int]] = {}
-    for i, pair in parents.items():
-        for j in pair:
-            children.setdefault(j, []).append(i)
-    influence = {key: 0.0 for key in model.influence.f}
-    for n in kinds:
-        path = _route(children, n, lambda x: x == end)
-        if path is None:
-            return False
-        for j, i in zip(path, path[1:]):
-            influence[i, j] += 1.0
-    drive = {key: 0.0 for key in model.drive.f}
-    driving = {j: [i for i in kids if kinds.get(j) != "fixed"] for j, kids in children.items()}
-    for n, kind in kinds.items():
-        if kind != "movable":
+def _owns_variables(block: BlockData) -> bool:
+    return any(not var.is_reference() for var in block.component_objects(pyo.Var, descend_into=False))
+
+
+def _assigned_blocks(model: pyo.ConcreteModel, active: bool | None = None) -> list[BlockData]:
+    """The model and its blocks (the active ones only with ``active=True``), parents first,
+    that a start writes or checks: all but
+    the blocks left to the solver, those with variables of their own and no ``assign`` hook,
+    neither theirs nor an ancestor's (a user's block), and their sub-blocks."""
+    out, covered, skipped = [], set(), set()
+    for block in model.block_data_objects(active=active, descend_into=True):
+        parent = block.parent_block()
+        if parent is not None and id(parent) in skipped:
+            skipped.add(id(block))
             continue
-        path = _route(driving, 0, lambda x: x == n)
-        if path is None:
-            return False
-        for j, i in zip(path, path[1:]):
-            drive[i, j] += 1.0
-    for key, v in influence.items():
-        _set(model.influence.f[key], v)
-    for key, v in drive.items():
-        _set(model.drive.f[key], v)
-    return True
+        if has_assign(block) or (parent is not None and id(parent) in covered):
+            covered.add(id(block))
+        elif parent is not None and _owns_variables(block):
+            skipped.add(id(block))
+            continue
+        out.append(block)
+    return out
 
 
-def _set_pwl(block: SquareUpperPWLData, x: float) -> None:
-    """SOS2 weights of the two breakpoints around ``x`` (exact interpolation)."""
-    points = block.points
-    k = int(np.clip(np.searchsorted(points, x) - 1, 0, len(points) - 2))
-    t = float(np.clip((x - points[k]) / (points[k + 1] - points[k]), 0.0, 1.0))
-    for j in range(len(points)):
-        _set(block.lam[j], 0.0)
-    _set(block.lam[k], 1.0 - t)
-    _set(block.lam[k + 1], t)
-
-
-def _set_log_binaries(model: pyo.ConcreteModel) -> None:
-    """Binaries of every log SOS block consistent with its weights: ``z_l = 1`` exactly when a
-    nonzero weight lies in the branch ``L_l``."""
-    for block in model.component_data_objects(pyo.Block, descend_into=True):
-        if isinstance(block, (LogSOS1Data, LogSOS2Data)) and block.method == "log":
-            support = {k for k, w in enumerate(block.weights) if _val(w) > 1e-12}
-            for l, z in enumerate(block.binaries):
-                _set(z, 1.0 if support & set(block.branching.left[l]) else 0.0)
-
-
-def _rod(positions: np.ndarray, parents: dict[int, tuple[int, int]], i: int, s: int, d: int) -> np.ndarray:
-    pair = parents.get(i)
-    return positions[d, i] - positions[d, pair[s]] if pair else np.zeros(2)
-
-
-def _set_geometry(model, positions: np.ndarray, parents: dict[int, tuple[int, int]]) -> None:
-    """Rod vectors, rod lengths, orientations and sectors from the poses."""
-    rods = model.rods
-    T = positions.shape[0]
-    for (i, s) in rods.rods:
-        for d in range(T):
-            for a in (0, 1):
-                _set(rods.D[i, s, d, a], _rod(positions, parents, i, s, d)[a])
-    if model.micp_options.length_relaxation == "pwl":
-        _set_squared_lengths(model, positions, parents)
-    _set_orientations_and_sectors(model, positions, parents)
-    if model.micp_options.length_relaxation == "sector":
-        for (i, s) in rods.rods:      # after the sectors: the first rods refine their choice
-            model.lengths[i, s].rod.assign(float(np.linalg.norm(_rod(positions, parents, i, s, 0))))
-
-
-def _set_squared_lengths(model, positions: np.ndarray, parents: dict[int, tuple[int, int]]) -> None:
-    """Squared lengths (Eq. equidistant) and PWL weights (Eq. upper) of the "pwl" relaxation."""
-    lengths = model.lengths
-    T = positions.shape[0]
-    for (i, s) in model.rods.rods:
-        for d in range(T):
-            vec = _rod(positions, parents, i, s, d)
-            for a in (0, 1):
-                _set(lengths.q[i, s, d, a], vec[a] ** 2)
-                _set_pwl(lengths.squares[i, s, d, a].pwl, vec[a])
-    for key in lengths.l:
-        i, s = key[0], key[1]
-        samples = range(T) if len(key) == 2 else (key[2], (key[2] + 1) % T)
-        _set(lengths.l[key], max(_val(lengths.q[i, s, d, 0]) + _val(lengths.q[i, s, d, 1]) for d in samples))
-
-
-def _set_orientations_and_sectors(model, positions: np.ndarray, parents: dict[int, tuple[int, int]]) -> None:
-    """Orientation binaries (from sample 0) and sector choices (Eq. sectorFinal)."""
-    T = positions.shape[0]
-    for i in model.orientation:
-        pair = parents.get(i)
-        sign = 0
-        if pair:
-            u = positions[0, i] - positions[0, pair[0]]
-            v = positions[0, i] - positions[0, pair[1]]
-            sign = 1 if u[0] * v[1] - u[1] * v[0] >= 0 else -1
-        _set(model.orientation[i], 1.0 if sign > 0 else 0.0)   # 0 for a node that is not movable
-        for d in range(T):
-            first = positions[d, i] - positions[d, pair[0]] if pair else np.zeros(2)
-            second = positions[d, i] - positions[d, pair[1]] if pair else np.zeros(2)
-            _set_sector(model.sectors[i, d].cone, -first, -second)
-
-
-def _set_sector(block: SectorConeData, u: np.ndarray, v: np.ndarray) -> None:
-    """Sector binaries: the first sector holding ``u`` whose cone holds ``v`` (the sector of
-    ``u`` when none does; sector 0, all binaries 0, when the block is inactive)."""
-    width, count = block.sector_width, 2 * block.sectors
-    if _val(block.switch) < 0.5:
-        for z in block.binaries:
-            _set(z, 0.0)
-        return
-    base = int(math.floor((math.atan2(u[1], u[0]) % (2 * math.pi)) / width)) % count
-    for j in (base, (base - 1) % count, (base + 1) % count):
-        for z, bit in zip(block.binaries, block.choice.codes[j]):
-            _set(z, bit)
-        if not constraint_violations(block):
-            return
-    for z, bit in zip(block.binaries, block.choice.codes[base]):
-        _set(z, bit)
-
-
-def _set_crank(model, centre: np.ndarray, direction: int, radius_arms: np.ndarray) -> None:
-    crank = model.crank
-    for a in (0, 1):
-        _set(crank.c[a], centre[a])
-    _set(crank.g, 1.0 if direction > 0 else 0.0)
-    for (d, a), block in crank.squares.items():
-        _set_pwl(block.pwl, radius_arms[d, a])
-    if model.component("crank_length") is not None:
-        model.crank_length.assign(float(np.linalg.norm(radius_arms[0])))
-    if model.component("crank_order") is not None:
-        model.crank_order.assign()
-
-
-def _set_objective(model, end_path: np.ndarray) -> None:
-    objective = model.objective
-    for (d, a) in objective.e:
-        err = end_path[d, a] - objective.target[d][a]
-        _set(objective.e[d, a], err)
-        _set(objective.s[d, a], err**2)
+def start_violations(model: pyo.ConcreteModel, tol: float = TOLERANCE) -> list[tuple[str, float]]:
+    """:func:`constraint_violations` of the blocks a start writes (:func:`set_start`): those of
+    blocks left to the solver (own variables, no ``assign`` hook) are not counted."""
+    broken = [item for block in _assigned_blocks(model, active=True) for item in violations(block, tol, descend_into=False)]
+    return sorted(broken, key=lambda item: -item[1])
 
 
 def set_start(model: pyo.ConcreteModel, linkage: Linkage, angles: ArrayLike | None = None) -> bool:
@@ -350,65 +231,17 @@ def set_start(model: pyo.ConcreteModel, linkage: Linkage, angles: ArrayLike | No
     ``min_length``, a pose outside the box, or an angle outside the sectors) — the values are
     still written as far as possible, which a solver may complete.
     """
-    K = model.state.config.nodes
-    T = model.state.config.samples
-    order = start_order(linkage, K)
-    if order is None:
+    start = _start(model, linkage, angles)
+    if start is None:
         return False
-    unit = model.normalization.linkage_to_unit(linkage)
-    sim = simulate(unit, crank_angles(T) if angles is None else angles)
-    if not sim.assembles or np.isnan(sim.positions).any():
-        return False
-    positions = np.zeros((T, K, 2))
-    for old, new in order.items():
-        positions[:, new] = sim.positions[:, old]
-    kinds = {order[i]: n.kind for i, n in enumerate(linkage.nodes)}
-    parents = _parents_in_model(linkage, order)
-    state = model.state
-    for i in range(K):
-        kind = kinds.get(i, "unused")
-        _set(state.U[i], 0.0 if kind == "unused" else 1.0)
-        _set(state.F[i], 1.0 if kind == "fixed" else 0.0)
-        for d in range(T):
-            for a in (0, 1):
-                _set(state.N[i, d, a], positions[d, i, a])
-    for (i, s, j) in model.connectivity.P:
-        _set(model.connectivity.P[i, s, j], 1.0 if parents.get(i, (None, None))[s] == j else 0.0)
-    routed = _set_flows(model, parents, kinds)
-    _set_geometry(model, positions, parents)
-    centre = np.asarray(unit.motor.center)
-    _set_crank(model, centre, unit.motor.direction, positions[:, 0] - centre)
-    _set_objective(model, positions[:, K - 1])
-    _set_log_binaries(model)
-    return routed and not constraint_violations(model)
+    for block in _assigned_blocks(model):
+        if has_assign(block):
+            block.assign(start)
+    return not start_violations(model)
 
 
 def constraint_violations(model: BlockData, tol: float = TOLERANCE) -> list[tuple[str, float]]:
     """Every active constraint, variable bound and integrality broken at the current values
-    by more than ``tol``: ``(name, amount)`` pairs, worst first. Unset values count as broken."""
-    broken = []
-    for c in model.component_data_objects(pyo.Constraint, active=True, descend_into=True):
-        body = pyo.value(c.body, exception=False)
-        if body is None:
-            broken.append((c.name, math.inf))
-            continue
-        lower = -math.inf if c.lower is None else pyo.value(c.lower)
-        upper = math.inf if c.upper is None else pyo.value(c.upper)
-        amount = max(lower - body, body - upper)
-        if amount > tol:
-            broken.append((c.name, amount))
-    seen = set()
-    for v in model.component_data_objects(pyo.Var, descend_into=True):
-        if id(v) in seen:
-            continue
-        seen.add(id(v))
-        if v.value is None:
-            broken.append((v.name, math.inf))
-            continue
-        amount = max((v.lb if v.lb is not None else -math.inf) - v.value,
-                     v.value - (v.ub if v.ub is not None else math.inf))
-        if v.is_integer():
-            amount = max(amount, abs(v.value - round(v.value)))
-        if amount > tol:
-            broken.append((v.name, amount))
-    return sorted(broken, key=lambda item: -item[1])
+    by more than ``tol``: ``(name, amount)`` pairs, worst first. Unset values count as broken
+    (:func:`linkage_micp.blocks.base.violations`)."""
+    return violations(model, tol)

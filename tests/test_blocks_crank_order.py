@@ -41,7 +41,7 @@ def place(m: pyo.ConcreteModel, angles, radius: float = 0.8, direction: int = 1,
         m.V[d, 0].set_value(radius * math.cos(alpha))
         m.V[d, 1].set_value(radius * math.sin(alpha))
     m.g.set_value(1.0 if direction > 0 else 0.0)
-    m.circle.assign(radius)
+    m.circle.assign_length(radius)
     m.order.assign()
 
 

@@ -69,7 +69,7 @@ def test_tolerances_and_records():
 def test_a_turning_rod_of_constant_length_is_admitted():
     m = rod_model(sectors=8, min_length=0.3)
     place(m, [0.7] * 5, ANGLES)
-    m.rod.assign(0.7)
+    m.rod.assign_length(0.7)
     assert constraint_violations(m) == []
     assert [m.rod.sector_of(d) for d in SAMPLES] == [int(t // (math.pi / 8)) for t in ANGLES]
 
@@ -79,11 +79,11 @@ def test_shared_coarse_choice_is_refined_and_wrong_coarse_sectors_are_refused(si
     m = rod_model(sectors=16, shared_sectors=8, sign=sign)
     place(m, [0.7] * 5, ANGLES)
     set_coarse(m, sign, math.pi / 8)
-    m.rod.assign(0.7)
+    m.rod.assign_length(0.7)
     assert constraint_violations(m) == []
     for z, bit in zip(m.coarse[2].binaries, m.coarse[2].codes[(m.coarse[2].selected() + 3) % 16]):
         z.set_value(bit)                     # a coarse sector far from the vector of sample 2
-    m.rod.assign(0.7)
+    m.rod.assign_length(0.7)
     assert any("inner[2," in name for name, _ in constraint_violations(m))
 
 
@@ -92,25 +92,25 @@ def test_a_rod_that_shrinks_beyond_the_tolerance_is_refused():
     shrink = 1 - 1.2 * inner_error(8)
     place(m, [0.7, 0.7, 0.7 * shrink, 0.7, 0.7], ANGLES)
     for length in np.linspace(0.0, m.rod.longest, 150):
-        m.rod.assign(length)              # the best sector at every sample for this length
+        m.rod.assign_length(length)              # the best sector at every sample for this length
         assert constraint_violations(m), length
     within = rod_model(sectors=8)
     place(within, [0.7, 0.7, 0.7 * (1 - 0.5 * inner_error(8)), 0.7, 0.7],
           [(k + 0.5) * math.pi / 8 for k in (0, 3, 7, 9, 14)])   # at the bisectors
-    within.rod.assign(0.7)
+    within.rod.assign_length(0.7)
     assert constraint_violations(within) == []
 
 
 def test_an_inactive_rod_has_no_length_and_an_active_one_a_minimum():
     m = rod_model(sectors=8, min_length=0.3, active=0)
     place(m, [0.0] * 5, ANGLES)
-    m.rod.assign(0.0)
+    m.rod.assign_length(0.0)
     assert constraint_violations(m) == []
-    m.rod.assign(0.2)
+    m.rod.assign_length(0.2)
     assert any("limit" in name for name, _ in constraint_violations(m))
     short = rod_model(sectors=8, min_length=0.3)
     place(short, [0.2] * 5, ANGLES)
-    short.rod.assign(0.2)
+    short.rod.assign_length(0.2)
     assert [name for name, _ in constraint_violations(short)] == ["rod.shortest"]
 
 

@@ -18,6 +18,7 @@ to the solver.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -25,11 +26,15 @@ from typing import Any
 from pyomo.common.config import ConfigDict
 from pyomo.core.base.block import BlockData
 from pyomo.core.base.indexed_component import IndexedComponent
-from pyomo.environ import Constraint, SOSConstraint, Var
+from pyomo.environ import Constraint, SOSConstraint, Var, value
 
 from linkage_micp.errors import OptionsError
 
-__all__ = ["BuildRecord", "label", "parse_options", "record", "var_list"]
+__all__ = ["BuildRecord", "START_TOLERANCE", "current", "has_assign", "label", "parse_options", "record",
+           "set_value", "var_list", "violations"]
+
+START_TOLERANCE = 1e-6
+"""Absolute tolerance of :func:`violations` (and so of a MIP start's check)."""
 
 
 def label(block: BlockData) -> str:
@@ -100,3 +105,51 @@ def record(block: BlockData, method: str | None = None) -> BuildRecord:
     )
     block.record = built
     return built
+
+
+def has_assign(block: BlockData) -> bool:
+    """True when ``block``'s class defines the MIP-start hook ``assign(start)``."""
+    return callable(getattr(type(block), "assign", None))
+
+
+def set_value(var, amount: float) -> None:
+    """Set a variable's start value unless it is fixed (fixed values are the model's)."""
+    if not var.fixed:
+        var.set_value(float(amount), skip_validation=True)
+
+
+def current(expr) -> float:
+    """The value of ``expr`` at the current values (0 where a variable is unset)."""
+    return float(value(expr, exception=False) or 0.0)
+
+
+def violations(block: BlockData, tol: float = START_TOLERANCE, descend_into: bool = True) -> list[tuple[str, float]]:
+    """Every active constraint, variable bound and integrality of ``block`` broken at the current
+    values by more than ``tol``: ``(name, amount)`` pairs, worst first. Unset values count as
+    broken. ``descend_into=False``: the block's own components only."""
+    broken = []
+    for c in block.component_data_objects(Constraint, active=True, descend_into=descend_into):
+        body = value(c.body, exception=False)
+        if body is None:
+            broken.append((c.name, math.inf))
+            continue
+        lower = -math.inf if c.lower is None else value(c.lower)
+        upper = math.inf if c.upper is None else value(c.upper)
+        amount = max(lower - body, body - upper)
+        if amount > tol:
+            broken.append((c.name, amount))
+    seen = set()
+    for v in block.component_data_objects(Var, descend_into=descend_into):
+        if id(v) in seen:
+            continue
+        seen.add(id(v))
+        if v.value is None:
+            broken.append((v.name, math.inf))
+            continue
+        amount = max((v.lb if v.lb is not None else -math.inf) - v.value,
+                     v.value - (v.ub if v.ub is not None else math.inf))
+        if v.is_integer():
+            amount = max(amount, abs(v.value - round(v.value)))
+        if amount > tol:
+            broken.append((v.name, amount))
+    return sorted(broken, key=lambda item: -item[1])

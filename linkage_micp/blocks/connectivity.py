@@ -24,8 +24,15 @@ Binaries: ``sum_{i=2}^{K-1} 2 i = K(K-1) - 2``.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Binary, Constraint, Expression, Reference, Var
+
+from linkage_micp.blocks.base import set_value
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["Connectivity", "ConnectivityData"]
 
@@ -86,6 +93,12 @@ class ConnectivityData(BlockData):
         self.distinct_used = Constraint(_edges(count), rule=_distinct_used)
         self.slot_order = Constraint(range(2, count), rule=_slot_order)
         self.node1_static = Constraint(rule=_node1_static)
+
+    def assign(self, start: Start) -> None:
+        """The start's parents: ``P[i, s, j] = 1`` exactly for parent ``j`` in slot ``s``."""
+        for (i, s, j), var in self.P.items():
+            pair = start.parents.get(i)
+            set_value(var, 1.0 if pair is not None and pair[s] == j else 0.0)
 
     def parents_of(self, i: int) -> tuple[int, int] | None:
         """The two parents chosen for node ``i`` at the current values (``None`` if none)."""

@@ -34,7 +34,7 @@ open path's unused part of the turn.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pyomo.common.config import ConfigDict, ConfigValue, In
 from pyomo.core.base.block import BlockData, declare_custom_block
@@ -43,6 +43,9 @@ from pyomo.environ import Constraint, Expression, Var, value
 from linkage_micp.blocks.base import label, parse_options
 from linkage_micp.blocks.sos import LogChoiceData, LogSOS1
 from linkage_micp.errors import OptionsError
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["CrankOrder", "CrankOrderData"]
 
@@ -126,7 +129,7 @@ class CrankOrderData(BlockData):
         self.ccw = Constraint(steps, rule=_ccw_rule)
         self.cw = Constraint(steps, rule=_cw_rule)
 
-    def assign(self) -> None:
+    def assign(self, start: Start | None = None) -> None:
         """Set the wrap weights (and their binaries) for a start from the current sector
         binaries and turning: ``wrap = 1`` on the first step whose sector index goes against
         the turning sense (on step ``T-1`` when none does)."""

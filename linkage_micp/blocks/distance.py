@@ -17,11 +17,16 @@ Binaries: none (uses the connectivity binaries).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from pyomo.common.config import ConfigDict, ConfigValue, PositiveFloat
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Reference, Var
 
-from linkage_micp.blocks.base import parse_options
+from linkage_micp.blocks.base import parse_options, set_value
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["RodVectors", "RodVectorsData"]
 
@@ -78,3 +83,10 @@ class RodVectorsData(BlockData):
         self.def_lower = Constraint(index, rule=_def_lower)
         self.inactive_upper = Constraint(self.rods, samples, AXES, rule=_inactive_upper)
         self.inactive_lower = Constraint(self.rods, samples, AXES, rule=_inactive_lower)
+
+    def assign(self, start: Start) -> None:
+        """``D[i, s, d] = N_i^d - N_p^d`` for parent ``p`` in slot ``s`` of the start (0 for a
+        node without parents)."""
+        for (i, s, d, a), var in self.D.items():
+            pair = start.parents.get(i)
+            set_value(var, start.positions[d, i, a] - start.positions[d, pair[s], a] if pair else 0.0)

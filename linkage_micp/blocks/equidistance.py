@@ -29,7 +29,7 @@ from pyomo.common.config import Bool, ConfigDict, ConfigValue, In, PositiveFloat
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Block, Constraint, Reference, Var
 
-from linkage_micp.blocks.base import parse_options
+from linkage_micp.blocks.base import current, parse_options, set_value
 from linkage_micp.blocks.squares import DEFAULT_TANGENTS, SquareLowerBound, SquareUpperPWL
 
 __all__ = ["Equidistance", "EquidistanceData"]
@@ -120,3 +120,13 @@ class EquidistanceData(BlockData):
         bounds = range(1 if cfg.per_sample else 2)
         self.lower = Constraint(index3, bounds, rule=_lower_rule)
         self.upper = Constraint(index3, bounds, rule=_upper_rule)
+
+    def assign(self, start=None) -> None:
+        """Squares ``q = D^2`` at the current rod vectors and each squared length ``l`` at the
+        largest ``|D^d|^2`` of the samples that bound it (the PWL weights are their blocks')."""
+        for key, var in self.q.items():
+            set_value(var, current(self.D[key]) ** 2)
+        for key, var in self.l.items():
+            i, s = key[0], key[1]
+            samples = self.samples if self.config.per_sample else _samples_of(self, key[2])
+            set_value(var, max(current(self.q[i, s, d, 0]) + current(self.q[i, s, d, 1]) for d in samples))

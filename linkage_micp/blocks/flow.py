@@ -17,8 +17,17 @@ Binaries: none (flows are continuous).
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
+
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, NonNegativeReals, Reference, Var
+
+from linkage_micp.blocks.base import set_value
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["InfluenceFlow", "InfluenceFlowData", "MotorFlow", "MotorFlowData"]
 
@@ -51,6 +60,31 @@ def _motor_balance(b, n):
     return inflow - out == b.U[n] - b.F[n]
 
 
+def _route(edges: Mapping[int, list[int]], start: int, goal: Callable[[int], bool]) -> list[int] | None:
+    """A path from ``start`` to a node where ``goal(node)`` holds, along ``edges`` (BFS)."""
+    previous, queue = {start: None}, deque([start])
+    while queue:
+        node = queue.popleft()
+        if goal(node):
+            path = [node]
+            while previous[path[-1]] is not None:
+                path.append(previous[path[-1]])
+            return path[::-1]
+        for nxt in edges.get(node, []):
+            if nxt not in previous:
+                previous[nxt] = node
+                queue.append(nxt)
+    return None
+
+
+def _child_lists(parents: Mapping[int, tuple[int, int]]) -> dict[int, list[int]]:
+    children: dict[int, list[int]] = {}
+    for i, pair in parents.items():
+        for j in pair:
+            children.setdefault(j, []).append(i)
+    return children
+
+
 class _FlowData(BlockData):
     """Shared wiring: references to ``U``, ``F``, ``C`` and flow variables ``f[i, j]``."""
 
@@ -62,6 +96,19 @@ class _FlowData(BlockData):
         self.edges = list(self.C.keys())
         self.f = Var(self.edges, within=NonNegativeReals, bounds=(0, self.node_count - 1), initialize=0.0)
         self.capacity = Constraint(self.edges, rule=_capacity)
+
+    def _assign_routes(self, edges: Mapping[int, list[int]], routes) -> None:
+        """One unit along each ``(source, goal)`` route of ``routes``; the flows are left as they
+        are when a route does not exist (the start then breaks the balance)."""
+        flows = {key: 0.0 for key in self.f}
+        for source, goal in routes:
+            path = _route(edges, source, goal)
+            if path is None:
+                return
+            for j, i in zip(path, path[1:]):
+                flows[i, j] += 1.0
+        for key, amount in flows.items():
+            set_value(self.f[key], amount)
 
 
 @declare_custom_block(name="InfluenceFlow", rule="build")
@@ -75,6 +122,11 @@ class InfluenceFlowData(_FlowData):
         self._wire(used, fixed, connection)
         self.balance = Constraint(range(self.node_count - 1), rule=_influence_balance)
 
+    def assign(self, start: Start) -> None:
+        """One unit from every used node of the start down to the end effector."""
+        end = self.node_count - 1
+        self._assign_routes(_child_lists(start.parents), [(n, lambda x: x == end) for n in start.kinds])
+
 
 @declare_custom_block(name="MotorFlow", rule="build")
 class MotorFlowData(_FlowData):
@@ -87,3 +139,10 @@ class MotorFlowData(_FlowData):
         self._wire(used, fixed, connection)
         self.not_from_fixed = Constraint(self.edges, rule=_not_from_fixed)
         self.balance = Constraint(range(1, self.node_count), rule=_motor_balance)
+
+    def assign(self, start: Start) -> None:
+        """One unit from the motor to every movable node of the start, through movable nodes."""
+        kinds = start.kinds
+        driving = {j: kids for j, kids in _child_lists(start.parents).items() if kinds.get(j) != "fixed"}
+        movable = [n for n, kind in kinds.items() if kind == "movable"]
+        self._assign_routes(driving, [(0, lambda x, n=n: x == n) for n in movable])

@@ -41,7 +41,7 @@ from pyomo.common.config import ConfigDict, ConfigValue, NonNegativeFloat, NonNe
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Binary, Expression, Param, Var
 
-from linkage_micp.blocks.base import parse_options, record
+from linkage_micp.blocks.base import parse_options, record, set_value
 from linkage_micp.errors import OptionsError
 
 __all__ = ["Mechanism", "MechanismData", "Start", "CIRCLE_POINTS", "KINDS"]
@@ -247,15 +247,10 @@ class MechanismData(BlockData):
         if not self.topology_fixed:
             for i in self.nodes:
                 kind = start.kinds.get(i, "unused")
-                _set(self.U[i], 0.0 if kind == "unused" else 1.0)
-                _set(self.F[i], 1.0 if kind == "fixed" else 0.0)
+                set_value(self.U[i], 0.0 if kind == "unused" else 1.0)
+                set_value(self.F[i], 1.0 if kind == "fixed" else 0.0)
         for (i, d, a), var in self.N.items():
-            _set(var, start.positions[d, i, a])
+            set_value(var, start.positions[d, i, a])
         for a in AXES:
-            _set(self.c[a], start.centre[a])
+            set_value(self.c[a], start.centre[a])
 
-
-def _set(var, value: float) -> None:
-    """Set an unfixed variable's value (fixed ones keep theirs)."""
-    if not var.fixed:
-        var.set_value(float(value), skip_validation=True)

@@ -30,7 +30,7 @@ from pyomo.common.config import ConfigDict, ConfigValue, In, NonNegativeFloat, N
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, NonNegativeReals, Objective, Reference, Var, minimize, value
 
-from linkage_micp.blocks.base import parse_options
+from linkage_micp.blocks.base import current, parse_options, set_value
 from linkage_micp.blocks.squares import DEFAULT_TANGENTS
 from linkage_micp.errors import OptionsError
 
@@ -114,6 +114,13 @@ class TrajectoryObjectiveData(BlockData):
         self.fit = Expression(expr=sum(self.s[d, a] for d in samples for a in AXES))
         self.node_cost = Expression(expr=cfg.weight * sum(self.U[i] for i in self.U))
         self.obj = Objective(expr=self.fit + self.node_cost, sense=minimize)
+
+    def assign(self, start=None) -> None:
+        """Errors ``e = N_E - target`` and their squares ``s`` at the current positions."""
+        for (d, a), var in self.e.items():
+            err = current(self.N[self.config.node, d, a]) - self.target[d][a]
+            set_value(var, err)
+            set_value(self.s[d, a], err**2)
 
     def exact_fit(self) -> float:
         """The exact ``sum_d |N_E^d - target_d|^2`` at the current positions."""

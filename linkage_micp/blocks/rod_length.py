@@ -50,15 +50,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pyomo.common.config import ConfigDict, ConfigValue, In, NonNegativeFloat, PositiveFloat, PositiveInt
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, Var, value
 
-from linkage_micp.blocks.base import label, parse_options
+from linkage_micp.blocks.base import current, label, parse_options
 from linkage_micp.blocks.sos import LogChoice, LogChoiceData
 from linkage_micp.errors import OptionsError
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["RodLengthSectors", "RodLengthSectorsData", "inner_error", "outer_error"]
 
@@ -229,7 +232,12 @@ class RodLengthSectorsData(BlockData):
         fine = self.choice[d].selected()
         return fine if self.coarse is None else self.coarse[d].selected() * self.refine + fine
 
-    def assign(self, length: float) -> None:
+    def assign(self, start: Start | None = None) -> None:
+        """A start's length: ``L = |x|`` at the first sample's current vector
+        (:meth:`assign_length`)."""
+        self.assign_length(math.hypot(*(current(self.x[self.samples[0], a]) for a in AXES)))
+
+    def assign_length(self, length: float) -> None:
         """Set ``L`` and the block's own binaries for a start: at each sample the fine sector
         (inside the shared coarse sector, whose binaries must be set already) whose bisector is
         closest to the current vector. Fixed variables are left alone."""

@@ -23,13 +23,17 @@ drops the fixed steps; :class:`~linkage_micp.blocks.crank_order.CrankOrder` then
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from pyomo.common.config import Bool, ConfigDict, ConfigValue, In, NonNegativeInt, PositiveFloat, PositiveInt
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Binary, Block, Constraint, Expression, Reference, Var
 
-from linkage_micp.blocks.base import parse_options
+from linkage_micp.blocks.base import parse_options, set_value
 from linkage_micp.blocks.squares import SquareUpperPWL
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["CrankRotation", "CrankRotationData"]
 
@@ -126,6 +130,14 @@ class CrankRotationData(BlockData):
         bounded = self.samples if cfg.all_samples else self.samples[:1]
         self.squares = Block(bounded, AXES, rule=_square_rule)
         self.radius_upper = Expression(bounded, rule=_radius_upper)
+
+    def assign(self, start: Start) -> None:
+        """The turning binary ``g`` of the start's direction, and the centre when it is the
+        block's own (the squares' weights are assigned by their blocks)."""
+        set_value(self.g, 1.0 if start.direction > 0 else 0.0)
+        if not self.c.is_reference():
+            for a in AXES:
+                set_value(self.c[a], start.centre[a])
 
     @property
     def direction(self) -> int:

@@ -35,16 +35,19 @@ fixed ``2B``, which is too small for differences of positions in ``[-B, B]``.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pyomo.common.config import ConfigDict, ConfigValue, PositiveFloat, PositiveInt
 from pyomo.contrib.fbbt.fbbt import compute_bounds_on_expr
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression
 
-from linkage_micp.blocks.base import label, parse_options
+from linkage_micp.blocks.base import current, label, parse_options, set_value, violations
 from linkage_micp.blocks.sos import LogChoice
 from linkage_micp.errors import OptionsError
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["SectorCone", "SectorConeData", "guaranteed_angle_range", "sector_cones"]
 
@@ -220,3 +223,26 @@ class SectorConeData(BlockData):
         sector_ids = range(2 * cfg.sectors)
         self.u_cone = Constraint(sector_ids, _SIDES, rule=_u_rule)
         self.v_cone = Constraint(sector_ids, _SIGNS, _SIDES, rule=_v_rule)
+
+    def assign(self, start: Start | None = None) -> None:
+        """The orientation binary (when it is a variable: 1 for ``cross(u, v) >= 0``) and the
+        sector at the current ``u``, ``v``: the first sector holding ``u`` whose cone holds
+        ``v`` (the sector of ``u`` when none does). An inactive block gets orientation 0 and
+        sector 0 (all binaries 0)."""
+        u = (current(self.ux), current(self.uy))
+        v = (current(self.vx), current(self.vy))
+        active = current(self.switch) >= 0.5
+        orientation = self.orientation.expr
+        if getattr(orientation, "is_variable_type", lambda: False)():
+            set_value(orientation, 1.0 if active and u[0] * v[1] - u[1] * v[0] >= 0 else 0.0)
+        if not active:
+            for z in self.binaries:
+                set_value(z, 0.0)
+            return
+        width, count = self.sector_width, 2 * self.sectors
+        base = int(math.floor((math.atan2(u[1], u[0]) % (2 * math.pi)) / width)) % count
+        for j in (base, (base - 1) % count, (base + 1) % count, base):
+            for z, bit in zip(self.binaries, self.choice.codes[j]):
+                set_value(z, bit)
+            if not violations(self):
+                return

@@ -31,13 +31,13 @@ one block per index, add them from a module-level ``Block(m.I, rule=...)`` rule 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pyomo.common.config import ConfigDict, ConfigValue, In, PositiveInt
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Binary, Constraint, Expression, SOSConstraint, Var, value
 
-from linkage_micp.blocks.base import label, parse_options, var_list
+from linkage_micp.blocks.base import current, label, parse_options, set_value, var_list
 from linkage_micp.encodings import (
     Code,
     LogBranching,
@@ -47,6 +47,9 @@ from linkage_micp.encodings import (
     sos2_branching,
 )
 from linkage_micp.errors import OptionsError
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = [
     "LogChoice",
@@ -158,6 +161,15 @@ class _LogSOSData(BlockData):
         bits = range(self.branching.n_bits)
         self.left = Constraint(bits, rule=_left_rule)
         self.right = Constraint(bits, rule=_right_rule)
+
+    def assign(self, start: Start | None = None) -> None:
+        """Binaries consistent with the current weights ("log"): ``z_l = 1`` exactly when a
+        nonzero weight lies in the branch ``L_l``."""
+        if self.method != "log":
+            return
+        support = {k for k, w in enumerate(self.weights) if current(w) > 1e-12}
+        for l, z in enumerate(self.binaries):
+            set_value(z, 1.0 if support & set(self.branching.left[l]) else 0.0)
 
 
 @declare_custom_block("LogSOS2", rule="build")

@@ -18,16 +18,21 @@ Usage (options are keyword arguments)::
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from pyomo.common.config import ConfigDict, ConfigValue, In, PositiveInt
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, Var
 
-from linkage_micp.blocks.base import label, parse_options
+from linkage_micp.blocks.base import current, label, parse_options, set_value
 from linkage_micp.blocks.sos import LogSOS2
 from linkage_micp.encodings import breakpoints
 from linkage_micp.errors import OptionsError
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = [
     "DEFAULT_TANGENTS",
@@ -116,8 +121,20 @@ class SquareUpperPWLData(BlockData):
         self.n_binaries = self.sos.n_binaries
         self.binaries = self.sos.binaries
         weighted = enumerate(self.points)
+        self.x = Expression(expr=cfg.x)
         self.link = Constraint(expr=cfg.x == sum(self.lam[k] * b for k, b in weighted))
         self.upper = Expression(expr=sum(self.lam[k] * b**2 for k, b in enumerate(self.points)))
+
+    def assign(self, start: Start | None = None) -> None:
+        """SOS2 weights of the two breakpoints around the current ``x`` (exact interpolation;
+        the binaries are the SOS2 block's to assign)."""
+        points, x = self.points, current(self.x)
+        k = int(np.clip(np.searchsorted(points, x) - 1, 0, len(points) - 2))
+        t = float(np.clip((x - points[k]) / (points[k + 1] - points[k]), 0.0, 1.0))
+        for j in range(len(points)):
+            set_value(self.lam[j], 0.0)
+        set_value(self.lam[k], 1.0 - t)
+        set_value(self.lam[k + 1], t)
 
 
 _LOWER_CONFIG = ConfigDict()

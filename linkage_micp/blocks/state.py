@@ -26,7 +26,7 @@ from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Reference
 
 from linkage_micp.blocks.base import parse_options, record
-from linkage_micp.blocks.mechanism import Mechanism, Start
+from linkage_micp.blocks.mechanism import Mechanism
 from linkage_micp.errors import OptionsError
 
 __all__ = ["NodeState", "NodeStateData"]
@@ -105,7 +105,7 @@ class NodeStateData(BlockData):
                                "mechanism given has a fixed topology (kinds=...)")
         cfg.nodes, cfg.samples, cfg.box = mech.config.nodes, mech.config.samples, mech.config.box
         self.config = cfg
-        nodes, samples = range(cfg.nodes), range(cfg.samples)
+        self.nodes, self.samples = nodes, samples = range(cfg.nodes), range(cfg.samples)
         self.U = Reference(mech.U)
         self.F = Reference(mech.F)
         self.N = Reference(mech.N)
@@ -122,17 +122,3 @@ class NodeStateData(BlockData):
             self.fixed_order = Constraint(_middle_pairs(self), rule=_fixed_order)
         record(self)
 
-    def assign(self, start: Start) -> None:
-        """Write the start onto a mechanism of the block's own (the model's is assigned itself)."""
-        if self.component("mechanism") is not None:
-            self.mechanism.assign(start)
-
-    @property
-    def nodes(self) -> range:
-        """The node indices ``0 .. K-1``."""
-        return range(self.config.nodes)
-
-    @property
-    def samples(self) -> range:
-        """The sample indices ``0 .. T-1``."""
-        return range(self.config.samples)

@@ -54,6 +54,21 @@ class _Region(DesignConstraint):
         block.edges = range(len(offsets))
         return mech
 
+    def _breaches(self, simulation: Simulation, end_effector: bool, sign: int) -> list[tuple]:
+        """``(name, worst point, amount, positions breaking, positions)`` of every path (and the
+        crank centre) that leaves the polygon (``sign = +1``: by how far beyond an edge) or
+        enters it (``-1``: how deep), beyond round-off."""
+        normals, offsets = _halfplanes(self.polygon)
+        slack = CHECK_TOLERANCE * max(1.0, float(np.max(np.abs(self.polygon))))
+        out = []
+        for name, points in _finite_points(simulation, include_end_effector=end_effector):
+            amount = sign * (points @ normals.T - offsets).max(axis=1) if len(points) else np.zeros(0)
+            if len(amount) and amount.max() > slack:
+                worst = int(np.argmax(amount))
+                out.append((name, points[worst].tolist(), float(amount[worst]), int((amount > slack).sum()),
+                            len(points)))
+        return out
+
 
 def _inside_rule(b, i, d, e):
     """``n_e . N_i^d <= b_e + M_e (1 - U_i)`` (node i used => inside; unused => slack)."""
@@ -109,16 +124,8 @@ class BoundedRegion(_Region):
                                                                               fit.normalization.offset)))
 
     def violations(self, simulation: Simulation) -> list[str]:
-        normals, offsets = _halfplanes(self.polygon)
-        slack = CHECK_TOLERANCE * max(1.0, float(np.max(np.abs(self.polygon))))
-        out = []
-        for name, points in _finite_points(simulation, include_end_effector=False):
-            excess = (points @ normals.T - offsets).max(axis=1) if len(points) else np.zeros(0)
-            if len(excess) and excess.max() > slack:
-                worst = int(np.argmax(excess))
-                out.append(f"{name} leaves the region by {excess[worst]:.6g} at {points[worst].tolist()} "
-                           f"({int((excess > slack).sum())} of {len(points)} positions outside)")
-        return out
+        return [f"{name} leaves the region by {amount:.6g} at {point} ({count} of {total} positions outside)"
+                for name, point, amount, count, total in self._breaches(simulation, False, +1)]
 
 
 
@@ -253,15 +260,6 @@ class ForbiddenRegion(_Region):
                                                                                fit.normalization.offset)))
 
     def violations(self, simulation: Simulation) -> list[str]:
-        normals, offsets = _halfplanes(self.polygon)
-        slack = CHECK_TOLERANCE * max(1.0, float(np.max(np.abs(self.polygon))))
-        out = []
-        for name, points in _finite_points(simulation, include_end_effector=True):
-            depth = -(points @ normals.T - offsets).max(axis=1) if len(points) else np.zeros(0)
-            if len(depth) and depth.max() > slack:
-                worst = int(np.argmax(depth))
-                out.append(f"{name} enters the forbidden region {depth[worst]:.6g} deep at "
-                           f"{points[worst].tolist()} ({int((depth > slack).sum())} of {len(points)} "
-                           "positions inside)")
-        return out
+        return [f"{name} enters the forbidden region {amount:.6g} deep at {point} ({count} of {total} "
+                "positions inside)" for name, point, amount, count, total in self._breaches(simulation, True, -1)]
 
