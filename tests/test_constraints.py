@@ -6,8 +6,8 @@ import numpy as np
 import pyomo.environ as pyo
 import pytest
 
-from linkage_micp.constraints import (BoundedRegion, FixedCentre, FixedPivot, ForbiddenRegion, RodLengthLimits,
-                                      SizeLimits, apply_to_micp, check, refine_extra)
+from linkage_micp.constraints import (BoundedRegion, DesignConstraint, FixedCentre, FixedPivot, ForbiddenRegion,
+                                      RodLengthLimits, SizeLimits, apply_to_micp, check, refine_extra)
 from linkage_micp.errors import OptionsError
 from linkage_micp.extract import constraint_violations, set_start
 from linkage_micp.kinematics import simulate, trajectory_error
@@ -386,3 +386,131 @@ def test_fit_penalties_steer_the_fits_into_the_constraint(constraint, loose):
     refined = refine(linkages[0], TARGET, extra=refine_extra([constraint]))
     assert refined.success and check(refined.linkage, [constraint]) == []
     assert trajectory_error(refined.linkage, TARGET).rms_rel < 0.05
+
+
+# ------------------------------------------------ one statement: MICP, refinement, verification
+
+PINNED = MICPOptions(max_nodes=4, box=2.5, topology=Topology.of(four_bar()))
+
+
+def _user(model, point):
+    """A model-unit point of the mechanism in user units."""
+    mech = model.mechanism
+    return np.asarray(point) * mech.scale + np.asarray(mech.offset)
+
+
+def _micp_nodes(model):
+    """User-unit positions ``(T, 2)`` of every used node at the samples: ``{i: array}``, and ``F``."""
+    mech = model.mechanism
+    used = [i for i in mech.nodes if pyo.value(mech.U[i]) > 0.5]
+    return {i: np.array([_user(model, [mech.N[i, d, k].value for k in (0, 1)]) for d in mech.samples])
+            for i in used}, {i: pyo.value(mech.F[i]) > 0.5 for i in used}
+
+
+def _inside(polygon, points, slack=1e-7):
+    from linkage_micp.constraints.base import _halfplanes
+
+    normals, offsets = _halfplanes(np.asarray(polygon, dtype=float))
+    return (points @ normals.T - offsets).max(axis=1) <= slack
+
+
+def _holds_in_micp(name, model, constraint):
+    """The solved MICP's values meet ``constraint``, checked here from the values alone."""
+    mech = model.mechanism
+    centre = _user(model, [mech.c[k].value for k in (0, 1)])
+    paths, fixed = _micp_nodes(model)
+    if name == "FixedCentre":
+        return np.max(np.abs(centre - constraint.point)) <= constraint.tol + 1e-7
+    if name == "FixedPivot":
+        return any(fixed[i] and np.max(np.abs(paths[i][0] - constraint.point)) <= constraint.tol + 1e-7
+                   for i in paths)
+    if name == "BoundedRegion":
+        inner = [p for i, p in paths.items() if i != mech.end_effector]
+        return all(_inside(constraint.polygon, p).all() for p in inner) and _inside(constraint.polygon, centre[None]).all()
+    if name == "ForbiddenRegion":
+        from linkage_micp.constraints.base import _halfplanes
+
+        normals, offsets = _halfplanes(constraint.polygon)
+        points = np.concatenate([*paths.values(), centre[None]])
+        return bool(((points @ normals.T - offsets).max(axis=1) >= -1e-7).all())
+    if name == "RodLengthLimits":
+        lengths = [pyo.value(mech.r)] + [pyo.value(mech.L[rod]) for rod in mech.L
+                                         if pyo.value(mech.movable[mech.rod_node[rod]]) > 0.5]
+        return all(constraint.min_length / mech.scale * (1 - 1e-7) <= v <= constraint.max_length / mech.scale
+                   * (1 + 1e-7) for v in lengths)
+    low, high = constraint.limits["nodes"]
+    return low <= len(paths) <= (high or len(paths))
+
+
+# name: (stated in the MICP, binding in refinement from four_bar(), broken by four_bar() in verification)
+ONCE = {
+    "FixedCentre": (FixedCentre(0.0, 0.0, tol=1e-3), FixedCentre(0.1, -0.05), FixedCentre(0.5, 0.0, tol=0.1)),
+    "FixedPivot": (FixedPivot(4.0, 0.0, tol=1e-3), FixedPivot(3.8, 0.2), FixedPivot(0.0, 0.0)),
+    "BoundedRegion": (BoundedRegion(ROOMY), BoundedRegion(rectangle(-1.5, -1.5, 3.9, 3.5)), BoundedRegion(NARROW)),
+    "ForbiddenRegion": (ForbiddenRegion(CLEAR), ForbiddenRegion(rectangle(3.9, -0.3, 4.5, 0.3)),
+                        ForbiddenRegion(ON_GROUND)),
+    "RodLengthLimits": (RodLengthLimits(min_length=0.5, max_length=3.6), RodLengthLimits(max_length=3.2),
+                        RodLengthLimits(max_length=3.0)),
+    "SizeLimits": (SizeLimits(nodes=(3, 4)), SizeLimits(nodes=4, rods=5), SizeLimits(nodes=5)),
+}
+
+
+@pytest.mark.parametrize("name", list(ONCE))
+def test_a_constraint_written_once_holds_in_micp_refinement_and_verification(name):
+    """One class, one statement: a solved MICP respects it, refinement imposes it, check flags it."""
+    pytest.importorskip("highspy")
+    pytest.importorskip("cyipopt")
+    from linkage_micp.refine import refine
+    from linkage_micp.solve import solve
+
+    in_micp, in_refine, broken = ONCE[name]
+    model = build_model(MICP_TARGET, PINNED)
+    assert set_start(model, four_bar())
+    apply_to_micp(model, [in_micp])
+    result = solve(model, "highs", time_limit=30, warmstart=True, threads=1)
+    assert result.ok
+    assert constraint_violations(model.design_constraints[0]) == []
+    assert _holds_in_micp(name, model, in_micp)
+
+    refined = refine(four_bar(), TARGET, extra=refine_extra([in_refine]))
+    assert refined.success
+    assert refined.model.design_constraints[0].constraint is in_refine
+    assert check(refined.linkage, [in_refine]) == []
+
+    messages = check(four_bar(), [broken])
+    assert messages and all(m.startswith(f"{name}: ") for m in messages)
+
+
+def _left_rule(b):
+    mech = b.mechanism
+    return mech.c[0] <= (b.constraint.x0 - mech.offset[0]) / mech.scale
+
+
+class CentreLeftOf(DesignConstraint):
+    """The docstring example of :mod:`linkage_micp.constraints`: a user's constraint, once."""
+
+    def __init__(self, x0):
+        self.x0 = x0
+
+    def build(self, block):
+        block.left = pyo.Constraint(rule=_left_rule)
+
+    def violations(self, simulation):
+        x = simulation.linkage.motor.center[0]
+        return [] if x <= self.x0 + 1e-7 else [f"crank centre at x = {x} > {self.x0}"]
+
+
+def test_a_users_constraint_holds_in_both_models():
+    pytest.importorskip("cyipopt")
+    from linkage_micp.refine import refine
+
+    model = started_model()
+    apply_to_micp(model, [CentreLeftOf(0.5)])
+    assert constraint_violations(model) == []
+    tight = started_model()
+    apply_to_micp(tight, [CentreLeftOf(-0.1)])                   # the four-bar's centre is at x = 0
+    assert [name for name, _ in constraint_violations(tight)] == ["design_constraints[0].left"]
+
+    result = refine(four_bar(), TARGET, extra=refine_extra([CentreLeftOf(-0.05)]))
+    assert result.success and result.linkage.motor.center[0] <= -0.05 + 1e-7
+    assert check(result.linkage, [CentreLeftOf(-0.05)]) == []

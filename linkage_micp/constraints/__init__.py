@@ -42,7 +42,7 @@ centre left of ``x = x0`` (user units)::
 
         def violations(self, simulation):
             x = simulation.linkage.motor.center[0]
-            return [] if x <= self.x0 + 1e-9 else [f"crank centre at x = {x} > {self.x0}"]
+            return [] if x <= self.x0 + 1e-7 else [f"crank centre at x = {x} > {self.x0}"]
 
 Everything is stated on the nodes (and the crank centre) at the samples: the MICP and the
 refinement see the ``T`` target samples, :func:`check` the dense cycle. Deliberately not added:
