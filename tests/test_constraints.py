@@ -6,7 +6,7 @@ import numpy as np
 import pyomo.environ as pyo
 import pytest
 
-from linkage_micp.constraints import (BoundedRegion, DesignConstraint, FixedCentre, FixedPivot, ForbiddenRegion,
+from linkage_micp.constraints import (BoundedRegion, FixedCentre, FixedPivot, ForbiddenRegion,
                                       RodLengthLimits, SizeLimits, apply_to_micp, check, refine_extra)
 from linkage_micp.errors import OptionsError
 from linkage_micp.extract import constraint_violations, set_start
@@ -481,28 +481,24 @@ def test_a_constraint_written_once_holds_in_micp_refinement_and_verification(nam
     assert messages and all(m.startswith(f"{name}: ") for m in messages)
 
 
-def _left_rule(b):
-    mech = b.mechanism
-    return mech.c[0] <= (b.constraint.x0 - mech.offset[0]) / mech.scale
+def _docstring_example() -> type:
+    """``CentreLeftOf``, the user's constraint of :mod:`linkage_micp.constraints`' docstring, as
+    written there."""
+    import textwrap
 
+    import linkage_micp.constraints as module
 
-class CentreLeftOf(DesignConstraint):
-    """The docstring example of :mod:`linkage_micp.constraints`: a user's constraint, once."""
-
-    def __init__(self, x0):
-        self.x0 = x0
-
-    def build(self, block):
-        block.left = pyo.Constraint(rule=_left_rule)
-
-    def violations(self, simulation):
-        x = simulation.linkage.motor.center[0]
-        return [] if x <= self.x0 + 1e-7 else [f"crank centre at x = {x} > {self.x0}"]
+    code = module.__doc__.split("(user units)::\n", 1)[1].split("\n\nEverything", 1)[0]
+    namespace: dict = {}
+    exec(textwrap.dedent(code), namespace)
+    return namespace["CentreLeftOf"]
 
 
 def test_a_users_constraint_holds_in_both_models():
     pytest.importorskip("cyipopt")
     from linkage_micp.refine import refine
+
+    CentreLeftOf = _docstring_example()
 
     model = started_model()
     apply_to_micp(model, [CentreLeftOf(0.5)])

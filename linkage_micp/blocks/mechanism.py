@@ -207,13 +207,13 @@ class MechanismData(BlockData):
         return self.N[self.motor, 0, a] - self.c[a]
 
     def circle_support(self, normal: Sequence[float], sign: int) -> list:
-        """Expressions whose every value bounds ``n . p`` over the crank circle from above
-        (``sign = +1``: each is ``>= n . p`` somewhere... at the extreme) or below (``-1``).
+        """Expressions that stand for the extreme of ``n . p`` over the crank circle, the largest
+        (``sign = +1``) or the smallest (``-1``): stating ``all <= b`` (``all >= b``) keeps the
+        circle inside (beyond) the half-plane ``n . p <= b``.
 
         Exact lengths: ``[n . c + sign r]`` (``|n| = 1``). Otherwise (the MICP) the
         :data:`CIRCLE_POINTS` points ``c + R(phi_j) V^0`` of the circle, linear in ``c`` and the
-        crank rod ``V^0`` (Eq. rotation), so that ``all <= b`` (``>= b``) keeps the circle's
-        32-gon inside (beyond) the half-plane."""
+        crank rod ``V^0`` (Eq. rotation): the circle's 32-gon."""
         centre = sum(float(normal[k]) * self.c[k] for k in AXES)
         if self.exact_lengths:
             return [centre + sign * self.r]
