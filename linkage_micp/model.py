@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -97,8 +97,44 @@ HANDLES = ("mechanism", "state", "connectivity", "influence", "drive", "rods", "
 
 
 @dataclass(frozen=True)
+class _Domain:
+    """What an option of :class:`MICPOptions` admits: ``admits(value)`` and its ``text``."""
+
+    admits: Callable[[object], bool]
+    text: str
+
+
+def _is_integer(value: object) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer))
+
+
+def _integer(low: int, optional: bool = False) -> dict[str, _Domain]:
+    """Field metadata: an integer ``>= low`` (or None when ``optional``)."""
+    text = f"an integer >= {low}" + (" or None" if optional else "")
+    return {"domain": _Domain(lambda v: (optional and v is None) or (_is_integer(v) and v >= low), text)}
+
+
+def _number(positive: bool = False) -> dict[str, _Domain]:
+    """Field metadata: a finite number ``> 0`` (``positive``) or ``>= 0``."""
+    def admits(v: object) -> bool:
+        return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+                and math.isfinite(v) and (v > 0 if positive else v >= 0))
+    return {"domain": _Domain(admits, f"a finite number {'> 0' if positive else '>= 0'}")}
+
+
+def _one_of(values: tuple[str, ...]) -> dict[str, _Domain]:
+    """Field metadata: one of ``values``."""
+    return {"domain": _Domain(lambda v: v in values, f"one of {values}")}
+
+
+@dataclass(frozen=True)
 class MICPOptions:
     """Options of :func:`build_model`; each one is a switch for ablation.
+
+    Each option's domain is declared on its field (``metadata["domain"]``) and checked on
+    construction: a value outside it raises :class:`~linkage_micp.errors.OptionsError` naming the
+    option, what it admits and the value given; options that constrain one another (the angle
+    margin and the sectors, the shortest rod and the box, free timing) are checked after.
 
     Attributes:
         max_nodes: K, the most nodes (motor + fixed + movable, end effector included), >= 3.
@@ -162,42 +198,34 @@ class MICPOptions:
             ``anchor_cuts`` "fixed" or "none" (the crank-pin bound assumes timed angles).
     """
 
-    max_nodes: int = 4
-    length_relaxation: str = "sector"
-    length_sectors: int | None = None
-    length_facets: int = 32
-    pieces: int = 9
-    box: float = 1.5
-    min_length: float = 0.1
-    sectors: int = 8
+    max_nodes: int = field(default=4, metadata=_integer(3))
+    length_relaxation: str = field(default="sector", metadata=_one_of(("sector", "pwl")))
+    length_sectors: int | None = field(default=None, metadata=_integer(2, optional=True))
+    length_facets: int = field(default=32, metadata=_integer(4))
+    pieces: int = field(default=9, metadata=_integer(2))
+    box: float = field(default=1.5, metadata=_number(positive=True))
+    min_length: float = field(default=0.1, metadata=_number())
+    sectors: int = field(default=8, metadata=_integer(3))
     sector_epsilon: float = 0.0
-    weight: float = 1e-4
-    sos: str = "log"
-    quadratic: str = "outer"
-    tangent_cuts: int = 65
+    weight: float = field(default=1e-4, metadata=_number())
+    sos: str = field(default="log", metadata=_one_of(("log", "native")))
+    quadratic: str = field(default="outer", metadata=_one_of(("conic", "outer")))
+    tangent_cuts: int = field(default=65, metadata=_integer(2))
     symmetry_breaking: bool = True
     per_sample_lengths: bool = True
     motor_square_sample0: bool = True
-    anchor_cuts: str = "fixed"
+    anchor_cuts: str = field(default="fixed", metadata=_one_of(ANCHOR_CUTS))
     topology: Topology | None = None
     kinds: Mapping[int, str] = field(default_factory=dict)
     parents: Mapping[int, tuple[int, int]] = field(default_factory=dict)
     timing: str = "timed"
 
     def __post_init__(self) -> None:
-        _check_int(self, "max_nodes", 3)
-        _check_int(self, "pieces", 2)
-        _check_int(self, "sectors", 3)
-        _check_int(self, "tangent_cuts", 2)
-        if self.length_sectors is not None:
-            _check_int(self, "length_sectors", 2)
-        _check_int(self, "length_facets", 4)
-        for name in ("box", "min_length", "weight"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)) or value < 0 or (
-                    name == "box" and value == 0):
-                raise OptionsError(f"MICPOptions: option {name!r} must be a finite number "
-                                   f"{'> 0' if name == 'box' else '>= 0'}, got {value!r}")
+        for option in fields(self):
+            domain = option.metadata.get("domain")
+            value = getattr(self, option.name)
+            if domain is not None and not domain.admits(value):
+                raise OptionsError(f"MICPOptions: option {option.name!r} must be {domain.text}, got {value!r}")
         try:
             guaranteed_angle_range(self.sectors, float(self.sector_epsilon))
         except (OptionsError, TypeError, ValueError) as err:
@@ -206,12 +234,6 @@ class MICPOptions:
         if self.min_length > 2 * self.box:
             raise OptionsError(f"MICPOptions: option 'min_length' = {self.min_length} is longer than any "
                                f"rod in the box of half-width {self.box}; lower min_length or raise box")
-        for name, allowed in (("sos", ("log", "native")), ("quadratic", ("conic", "outer")),
-                              ("length_relaxation", ("sector", "pwl")),
-                              ("anchor_cuts", ANCHOR_CUTS)):
-            if getattr(self, name) not in allowed:
-                raise OptionsError(f"MICPOptions: option {name!r} must be one of {allowed}, "
-                                   f"got {getattr(self, name)!r}")
         try:
             check_timing(self.timing)
         except OptionsError as err:
@@ -241,12 +263,6 @@ class MICPOptions:
             values["kinds"], values["parents"] = {}, {}
         values.update(changes)
         return MICPOptions(**values)
-
-
-def _check_int(options: MICPOptions, name: str, low: int) -> None:
-    value = getattr(options, name)
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise OptionsError(f"MICPOptions: option {name!r} must be an integer >= {low}, got {value!r}")
 
 
 def _topology_pins(options: MICPOptions) -> tuple[dict[int, str], dict[int, tuple[int, int]]]:
