@@ -324,6 +324,10 @@ def _on_time(m: pyo.ConcreteModel, stage: str) -> None:
                              f"(stopped at {stage}); give more time, or fewer nodes or samples")
 
 
+_LOWER = {"outer": "tangent", "conic": "conic"}
+"""The blocks' ``lower`` option of each :attr:`MICPOptions.quadratic`."""
+
+
 def _sector_rule(b, i, d):
     """Eq. sectorFinal for node ``i`` at sample ``d``: cones on ``u = -D[i,0]``, ``v = -D[i,1]``
     (the rods ``P1 - N``, ``P2 - N``), orientation binary shared across samples."""
@@ -356,7 +360,7 @@ def _add_pwl_lengths(m: pyo.ConcreteModel, options: MICPOptions) -> None:
     """Eq. equidistant, Eq. upper and Eq. miniLength on squared lengths (the paper's form)."""
     m.lengths = Equidistance(vectors=m.rods.D, active=m.state.movable, box=options.box,
                              breakpoints=options.pieces, sos=options.sos,
-                             lower="conic" if options.quadratic == "conic" else "tangent",
+                             lower=_LOWER[options.quadratic],
                              tangents=options.tangent_cuts, per_sample=options.per_sample_lengths)
     m.min_length = MinLength(lengths=m.lengths.l, active=m.state.movable, min_length=options.min_length)
     m.crank_min_length = MinLength(lengths=m.crank.radius_upper, min_length=options.min_length)
@@ -442,7 +446,7 @@ def build_model(target: ArrayLike, options: MICPOptions | None = None, *,
         _add_sector_lengths(m, options)
     _on_time(m, "sectors and rod lengths")
     m.objective = TrajectoryObjective(positions=m.state.N, used=m.state.U, target=unit, node=K - 1,
-                                      weight=options.weight, quadratic=options.quadratic,
+                                      weight=options.weight, lower=_LOWER[options.quadratic],
                                       tangents=options.tangent_cuts, box=B)
     _on_time(m, "objective")
     _add_anchor_cuts(m, options)

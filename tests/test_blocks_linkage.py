@@ -287,14 +287,14 @@ def test_rotation_admits_a_true_crank_and_refuses_a_non_uniform_one(solver):
 # -- objective ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("quadratic", ["outer", "conic"])
-def test_objective_is_the_squared_error_plus_node_cost(quadratic):
+@pytest.mark.parametrize("lower", ["tangent", "conic"])
+def test_objective_is_the_squared_error_plus_node_cost(lower):
     T = 4
     target = np.array([[0.1 * d, -0.2 * d] for d in range(T)])
     m = network(T=T)
     set_topology(m, *FOUR_BAR)
     m.objective = TrajectoryObjective(positions=m.state.N, used=m.state.U, target=target, node=3,
-                                      weight=0.01, quadratic=quadratic, box=1.5)
+                                      weight=0.01, lower=lower, box=1.5)
     for d in range(T):
         for a in (0, 1):
             m.state.N[3, d, a] = target[d, a] + 0.1
@@ -304,7 +304,7 @@ def test_objective_is_the_squared_error_plus_node_cost(quadratic):
     assert m.objective.exact_fit() == pytest.approx(T * 2 * 0.01)
     assert pyo.value(m.objective.obj) == pytest.approx(T * 2 * 0.01 + 4 * 0.01)
     m.objective.s[0, 0] = 0.005                           # below the square, and the tangent at 0.1
-    assert any(("cuts[0,0," if quadratic == "outer" else "square[0,0]") in n for n in broken(m.objective))
+    assert any(("cuts[0,0," if lower == "tangent" else "square[0,0]") in n for n in broken(m.objective))
 
 
 def test_blocks_pickle_and_clone():

@@ -1,10 +1,23 @@
 """Reusable Pyomo constraint blocks, one per idea of the paper.
 
-Each block is a ``declare_custom_block(..., rule="build")`` component with keyword options
-checked against its ``CONFIG``; it keeps Pyomo's default ctype (so every solver interface sees
-it), records what it built (``method``, ``n_binaries``), and clones and pickles with its model::
+Each block is a ``declare_custom_block(..., rule="build")`` component on
+:class:`~linkage_micp.blocks.base.LibraryBlockData`: keyword options checked against its
+``CONFIG`` (:class:`~pyomo.common.config.ConfigDict`, an
+:class:`~linkage_micp.errors.OptionsError` naming the block and the valid options), Pyomo's
+default ctype (so every solver interface sees it), a record of what it built (``record``: its
+variables, constraints, binaries and ``method``), an ``assign(start)`` hook where it owns
+variables (MIP starts, :func:`linkage_micp.extract.set_start`), and it clones and pickles with
+its model::
 
     m.sq = SquareUpperPWL(x=m.x, lo=-2, hi=2, breakpoints=9)
+
+One option name per kind of choice: ``method`` for a formulation block's single encoding
+(``LogSOS2``, ``SquareUpperPWL``, ``SquareLowerBound``); in the blocks that assemble them,
+``sos`` for the encoding of their SOS weights and ``lower`` for how squares are bounded below
+("tangent" or "conic").
+
+:class:`Mechanism` declares the mechanism's variables, shared by the MICP and the refinement
+(:mod:`linkage_micp.blocks.mechanism`).
 
 Generic formulations: :class:`LogSOS1`, :class:`LogSOS2`, :class:`LogChoice` (Vielma and
 Nemhauser 2011), :class:`SquareUpperPWL` (Eq. upper), :class:`SquareLowerBound`,
@@ -20,11 +33,13 @@ proven error bounds of an end effector hung from a fixed node or the motor node,
 """
 
 from .anchor import EndEffectorAnchorCuts
+from .base import BuildRecord, LibraryBlockData
 from .connectivity import Connectivity
 from .crank_order import CrankOrder
 from .distance import RodVectors
 from .equidistance import Equidistance
 from .flow import InfluenceFlow, MotorFlow
+from .mechanism import Mechanism, Start
 from .min_length import MinLength
 from .objective import TrajectoryObjective
 from .rod_length import RodLengthSectors
@@ -40,5 +55,5 @@ __all__ = [
     "SectorCone", "guaranteed_angle_range",
     "NodeState", "Connectivity", "InfluenceFlow", "MotorFlow", "RodVectors", "Equidistance",
     "MinLength", "CrankRotation", "TrajectoryObjective", "RodLengthSectors", "EndEffectorAnchorCuts",
-    "CrankOrder",
+    "CrankOrder", "Mechanism", "Start", "LibraryBlockData", "BuildRecord",
 ]

@@ -34,10 +34,10 @@ Binaries: none.
 from __future__ import annotations
 
 from pyomo.common.config import ConfigDict, ConfigValue, NonNegativeFloat, NonNegativeInt
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, Expression, Reference
 
-from linkage_micp.blocks.base import parse_options
+from linkage_micp.blocks.base import LibraryBlockData, parse_options
 from linkage_micp.errors import OptionsError
 
 __all__ = ["EndEffectorAnchorCuts", "EndEffectorAnchorCutsData"]
@@ -64,7 +64,7 @@ def _crank_pin_rule(b):
 
 
 @declare_custom_block(name="EndEffectorAnchorCuts", rule="build")
-class EndEffectorAnchorCutsData(BlockData):
+class EndEffectorAnchorCutsData(LibraryBlockData):
     """The anchor cuts of the module docstring.
 
     Usage: ``m.anchor = EndEffectorAnchorCuts(fit=m.objective.fit, connection=m.connectivity.C,

@@ -19,9 +19,10 @@ to the solver.
 from __future__ import annotations
 
 import math
+import functools
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from pyomo.common.config import ConfigDict
 from pyomo.core.base.block import BlockData
@@ -30,7 +31,7 @@ from pyomo.environ import Constraint, SOSConstraint, Var, value
 
 from linkage_micp.errors import OptionsError
 
-__all__ = ["BuildRecord", "START_TOLERANCE", "current", "has_assign", "label", "parse_options", "record",
+__all__ = ["BuildRecord", "LibraryBlockData", "START_TOLERANCE", "current", "has_assign", "label", "parse_options", "record",
            "set_value", "var_list", "violations"]
 
 START_TOLERANCE = 1e-6
@@ -153,3 +154,34 @@ def violations(block: BlockData, tol: float = START_TOLERANCE, descend_into: boo
         if amount > tol:
             broken.append((v.name, amount))
     return sorted(broken, key=lambda item: -item[1])
+
+
+def _recorded(build):
+    """``build`` followed by :func:`record` with the block's ``method`` (None without one)."""
+    @functools.wraps(build)
+    def wrapper(self, *args: Any, **options: Any) -> None:
+        build(self, *args, **options)
+        record(self, getattr(self, "method", None))
+    return wrapper
+
+
+class LibraryBlockData(BlockData):
+    """Base of the library's blocks: each ``build`` (a ``declare_custom_block(..., rule="build")``
+    rule) checks its keyword options against the class's ``CONFIG`` (:func:`parse_options`) and
+    ends with :func:`record` (``block.record``); :meth:`required` names missing options."""
+
+    CONFIG: ClassVar[ConfigDict] = ConfigDict()
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "build" in cls.__dict__:
+            cls.build = _recorded(cls.__dict__["build"])
+
+    def options(self, options: Mapping[str, Any], *required: str) -> ConfigDict:
+        """``options`` checked against ``CONFIG``, with an :class:`OptionsError` for each of
+        ``required`` left unset."""
+        cfg = parse_options(self, self.CONFIG, options)
+        missing = [name for name in required if cfg[name] is None]
+        if missing:
+            raise OptionsError(f"{label(self)}: option(s) {', '.join(map(repr, missing))} required")
+        return cfg

@@ -26,10 +26,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.common.config import ConfigDict, ConfigValue
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Binary, Constraint, Expression, Reference, Var
 
-from linkage_micp.blocks.base import set_value
+from linkage_micp.blocks.base import LibraryBlockData, set_value
 
 if TYPE_CHECKING:
     from linkage_micp.blocks.mechanism import Start
@@ -74,7 +75,7 @@ def _node1_static(b):
 
 
 @declare_custom_block(name="Connectivity", rule="build")
-class ConnectivityData(BlockData):
+class ConnectivityData(LibraryBlockData):
     """Eq. connectivity: parent-slot binaries ``P[i, s, j]`` and connections ``C[i, j]``.
 
     Usage: ``m.conn = Connectivity(used=m.state.U, fixed=m.state.F)``; the node count is the
@@ -82,9 +83,14 @@ class ConnectivityData(BlockData):
     ``slot_choice``, ``distinct_used``, ``slot_order``, ``node1_static``.
     """
 
-    def build(self, *args, used, fixed) -> None:
-        self.U = Reference(used)
-        self.F = Reference(fixed)
+    CONFIG = ConfigDict()
+    CONFIG.declare("used", ConfigValue(default=None, description="U: the used binaries per node (Eq. state)"))
+    CONFIG.declare("fixed", ConfigValue(default=None, description="F: the fixed binaries per node (Eq. state)"))
+
+    def build(self, *args, **options) -> None:
+        cfg = self.options(options, "used", "fixed")
+        self.U = Reference(cfg.used)
+        self.F = Reference(cfg.fixed)
         count = len(self.U)
         self.node_count = count
         self.P = Var(_candidates(count), within=Binary, initialize=0)

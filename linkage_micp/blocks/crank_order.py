@@ -40,7 +40,7 @@ from pyomo.common.config import ConfigDict, ConfigValue, In
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, Var, value
 
-from linkage_micp.blocks.base import label, parse_options
+from linkage_micp.blocks.base import LibraryBlockData, label, parse_options
 from linkage_micp.blocks.sos import LogChoiceData, LogSOS1
 from linkage_micp.errors import OptionsError
 
@@ -96,7 +96,7 @@ def _choices(block: BlockData, given: Any) -> dict:
 
 
 @declare_custom_block("CrankOrder", rule="build")
-class CrankOrderData(BlockData):
+class CrankOrderData(LibraryBlockData):
     """The crank pin's sectors advance in the turning sense with one wrap (module docstring).
 
     Options: ``choices`` (sample -> LogChoice over 2M sectors), ``turning`` (the direction
@@ -115,6 +115,7 @@ class CrankOrderData(BlockData):
     def build(self, *index: Any, **options: Any) -> None:
         """Add the sector indices, the wrapping step and the order constraints."""
         cfg = parse_options(self, self.CONFIG, options)
+        self.method = cfg.sos
         choices = _choices(self, cfg.choices)
         self.samples = sorted(choices)
         self.choices = choices

@@ -20,10 +20,10 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from pyomo.common.config import ConfigDict, ConfigValue, PositiveFloat
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, Reference, Var
 
-from linkage_micp.blocks.base import parse_options, set_value
+from linkage_micp.blocks.base import LibraryBlockData, parse_options, set_value
 
 if TYPE_CHECKING:
     from linkage_micp.blocks.mechanism import Start
@@ -55,7 +55,7 @@ def _inactive_lower(b, i, s, d, a):
 
 
 @declare_custom_block(name="RodVectors", rule="build")
-class RodVectorsData(BlockData):
+class RodVectorsData(LibraryBlockData):
     """Eq. distanceDef: rod vectors ``D[i, s, d, a] = N_i^d - N_parent^d`` with exact big-M ``4B``.
 
     Usage: ``m.rods = RodVectors(positions=m.state.N, parents=m.conn.P, used=m.state.U,

@@ -26,10 +26,10 @@ Binaries: ``ceil(log2(S - 1))`` per rod, sample and axis with ``method="log"``, 
 from __future__ import annotations
 
 from pyomo.common.config import Bool, ConfigDict, ConfigValue, In, PositiveFloat, PositiveInt
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Block, Constraint, Reference, Var
 
-from linkage_micp.blocks.base import current, parse_options, set_value
+from linkage_micp.blocks.base import LibraryBlockData, current, parse_options, set_value
 from linkage_micp.blocks.squares import DEFAULT_TANGENTS, SquareLowerBound, SquareUpperPWL
 
 __all__ = ["Equidistance", "EquidistanceData"]
@@ -74,7 +74,7 @@ def _inactive_rule(b, *index):
 
 
 @declare_custom_block(name="Equidistance", rule="build")
-class EquidistanceData(BlockData):
+class EquidistanceData(LibraryBlockData):
     """Eq. equidistant + Eq. upper: one squared length per rod, sandwiched at every sample.
 
     Usage: ``m.lengths = Equidistance(vectors=m.rods.D, active=m.state.movable, box=B,
@@ -102,6 +102,7 @@ class EquidistanceData(BlockData):
 
     def build(self, *args, vectors, active, **options) -> None:
         self.config = cfg = parse_options(self, self.CONFIG, options)
+        self.method = cfg.sos
         self.D = Reference(vectors)
         self.switch = Reference(active)
         keys = list(self.D.keys())

@@ -21,10 +21,11 @@ from collections import deque
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.common.config import ConfigDict, ConfigValue
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, NonNegativeReals, Reference, Var
 
-from linkage_micp.blocks.base import set_value
+from linkage_micp.blocks.base import LibraryBlockData, set_value
 
 if TYPE_CHECKING:
     from linkage_micp.blocks.mechanism import Start
@@ -85,13 +86,19 @@ def _child_lists(parents: Mapping[int, tuple[int, int]]) -> dict[int, list[int]]
     return children
 
 
-class _FlowData(BlockData):
+class _FlowData(LibraryBlockData):
     """Shared wiring: references to ``U``, ``F``, ``C`` and flow variables ``f[i, j]``."""
 
-    def _wire(self, used, fixed, connection) -> None:
-        self.U = Reference(used)
-        self.F = Reference(fixed)
-        self.C = Reference(connection)
+    CONFIG = ConfigDict()
+    CONFIG.declare("used", ConfigValue(default=None, description="U: the used binaries per node (Eq. state)"))
+    CONFIG.declare("fixed", ConfigValue(default=None, description="F: the fixed binaries per node (Eq. state)"))
+    CONFIG.declare("connection", ConfigValue(default=None, description="C[i, j]: node j is a parent of i"))
+
+    def _wire(self, options) -> None:
+        cfg = self.options(options, "used", "fixed", "connection")
+        self.U = Reference(cfg.used)
+        self.F = Reference(cfg.fixed)
+        self.C = Reference(cfg.connection)
         self.node_count = len(self.U)
         self.edges = list(self.C.keys())
         self.f = Var(self.edges, within=NonNegativeReals, bounds=(0, self.node_count - 1), initialize=0.0)
@@ -118,8 +125,8 @@ class InfluenceFlowData(_FlowData):
     Usage: ``m.influence = InfluenceFlow(used=m.state.U, fixed=m.state.F, connection=m.conn.C)``.
     """
 
-    def build(self, *args, used, fixed, connection) -> None:
-        self._wire(used, fixed, connection)
+    def build(self, *args, **options) -> None:
+        self._wire(options)
         self.balance = Constraint(range(self.node_count - 1), rule=_influence_balance)
 
     def assign(self, start: Start) -> None:
@@ -135,8 +142,8 @@ class MotorFlowData(_FlowData):
     Usage: ``m.drive = MotorFlow(used=m.state.U, fixed=m.state.F, connection=m.conn.C)``.
     """
 
-    def build(self, *args, used, fixed, connection) -> None:
-        self._wire(used, fixed, connection)
+    def build(self, *args, **options) -> None:
+        self._wire(options)
         self.not_from_fixed = Constraint(self.edges, rule=_not_from_fixed)
         self.balance = Constraint(range(1, self.node_count), rule=_motor_balance)
 

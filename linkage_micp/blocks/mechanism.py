@@ -38,10 +38,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pyomo.common.config import ConfigDict, ConfigValue, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Binary, Expression, Param, Var
 
-from linkage_micp.blocks.base import parse_options, record, set_value
+from linkage_micp.blocks.base import LibraryBlockData, parse_options, set_value
 from linkage_micp.errors import OptionsError
 
 __all__ = ["Mechanism", "MechanismData", "Start", "CIRCLE_POINTS", "KINDS"]
@@ -108,7 +108,7 @@ def _bound_length(b, *key):
 
 
 @declare_custom_block(name="Mechanism", rule="build")
-class MechanismData(BlockData):
+class MechanismData(LibraryBlockData):
     """The mechanism's variables (module docstring).
 
     Usage: ``m.mechanism = Mechanism(nodes=K, samples=T, box=B, scale=s, offset=(x, y))`` (MICP)
@@ -153,7 +153,6 @@ class MechanismData(BlockData):
             self.r = Var(bounds=(cfg.min_length, None))
             self.L = Var(rods, bounds=(cfg.min_length, None))
             self.rod_node = {rod: rod[1] for rod in rods}
-        record(self)
 
     def _declare_topology(self, nodes: range) -> None:
         """``U``, ``F``: binaries (motor and end effector pinned used and moving), or Params."""

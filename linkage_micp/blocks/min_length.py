@@ -9,10 +9,10 @@ SOS2 weights. Binaries: none.
 from __future__ import annotations
 
 from pyomo.common.config import ConfigDict, ConfigValue, NonNegativeFloat
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, Reference
 
-from linkage_micp.blocks.base import parse_options
+from linkage_micp.blocks.base import LibraryBlockData, parse_options
 
 __all__ = ["MinLength", "MinLengthData"]
 
@@ -28,7 +28,7 @@ def _min_rule(b, *index):
 
 
 @declare_custom_block(name="MinLength", rule="build")
-class MinLengthData(BlockData):
+class MinLengthData(LibraryBlockData):
     """Eq. miniLength: ``lengths[k] >= Lmin^2 * active[node(k)]`` for every index ``k``.
 
     Usage: ``m.min_rod = MinLength(lengths=m.lengths.l, active=m.state.movable, min_length=0.1)``;

@@ -6,10 +6,10 @@ the squared trajectory error of the end effector ``E`` at the ``T`` samples plus
 used node (``w > 0`` is decisive for speed: an incumbent with ``n`` nodes prunes every branch
 with more nodes). With the error ``e[d, a] = N_E^d_a - target_d_a``:
 
-* ``quadratic="conic"``: epigraph variables with the convex quadratic constraints
+* ``lower="conic"``: epigraph variables with the convex quadratic constraints
   ``s[d, a] >= e[d, a]^2``, exact at the optimum (SCIP, Gurobi). The objective itself stays
   linear (``sum s``): SCIP's LP reader turns a quadratic objective into an extra column.
-* ``quadratic="outer"``: the same epigraph variables, bounded by tangent cuts
+* ``lower="tangent"``: the same epigraph variables, bounded by tangent cuts
   ``s >= 2 a e - a^2``: a valid lower bound of the true objective that any MILP solver (HiGHS)
   takes; :meth:`TrajectoryObjectiveData.exact_fit` gives the exact squares afterwards.
 
@@ -27,10 +27,10 @@ from __future__ import annotations
 
 import numpy as np
 from pyomo.common.config import ConfigDict, ConfigValue, In, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, Expression, NonNegativeReals, Objective, Reference, Var, minimize, value
 
-from linkage_micp.blocks.base import current, parse_options, set_value
+from linkage_micp.blocks.base import LibraryBlockData, current, parse_options, set_value
 from linkage_micp.blocks.squares import DEFAULT_TANGENTS
 from linkage_micp.errors import OptionsError
 
@@ -69,11 +69,11 @@ def _cut(b, d, a, k):
 
 
 @declare_custom_block(name="TrajectoryObjective", rule="build")
-class TrajectoryObjectiveData(BlockData):
+class TrajectoryObjectiveData(LibraryBlockData):
     """Eq. MICP objective: squared end-effector error at the samples + ``w`` per used node.
 
     Usage: ``m.objective = TrajectoryObjective(positions=m.state.N, used=m.state.U,
-    target=target_unit, node=K-1, weight=1e-3, quadratic="outer", box=B)``; ``target`` is a
+    target=target_unit, node=K-1, weight=1e-3, lower="tangent", box=B)``; ``target`` is a
     ``(T, 2)`` array in the units of ``positions``. Components: ``e[d, a]`` (error),
     ``fit`` (the modelled squared error: exact for "conic", tangent lower bound for "outer"),
     ``node_cost``, ``obj`` (the Objective), and for "outer" ``s[d, a]``, ``tangent_points``,
@@ -84,8 +84,9 @@ class TrajectoryObjectiveData(BlockData):
     CONFIG.declare("node", ConfigValue(domain=NonNegativeInt, description="the end-effector node"))
     CONFIG.declare("weight", ConfigValue(default=1e-3, domain=NonNegativeFloat,
                                          description="w, the cost of a used node"))
-    CONFIG.declare("quadratic", ConfigValue(default="outer", domain=In(["outer", "conic"]),
-                                            description="'conic': true quadratic; 'outer': tangent cuts"))
+    CONFIG.declare("lower", ConfigValue(default="tangent", domain=In(["tangent", "conic"]),
+                                        description="s >= e^2 as tangent cuts (any MILP solver) or a "
+                                                    "quadratic (SCIP); the spelling of Equidistance"))
     CONFIG.declare("tangents", ConfigValue(default=DEFAULT_TANGENTS, domain=PositiveInt,
                                            description="tangent cuts per error component"))
     CONFIG.declare("box", ConfigValue(default=1.5, domain=PositiveFloat,
@@ -93,6 +94,7 @@ class TrajectoryObjectiveData(BlockData):
 
     def build(self, *args, positions, used, target, **options) -> None:
         self.config = cfg = parse_options(self, self.CONFIG, options)
+        self.method = cfg.lower
         self.N = Reference(positions)
         self.U = Reference(used)
         array = np.asarray(target, dtype=float)
@@ -104,7 +106,7 @@ class TrajectoryObjectiveData(BlockData):
         self.e = Var(samples, AXES, bounds=_error_bounds, initialize=0.0)
         self.error_def = Constraint(samples, AXES, rule=_error_def)
         self.s = Var(samples, AXES, within=NonNegativeReals, initialize=0.0)
-        if cfg.quadratic == "conic":
+        if cfg.lower == "conic":
             self.tangent_points = ()
             self.square = Constraint(samples, AXES, rule=_square)
         else:

@@ -56,7 +56,7 @@ from pyomo.common.config import ConfigDict, ConfigValue, In, NonNegativeFloat, P
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, Var, value
 
-from linkage_micp.blocks.base import current, label, parse_options
+from linkage_micp.blocks.base import LibraryBlockData, current, label, parse_options
 from linkage_micp.blocks.sos import LogChoice, LogChoiceData
 from linkage_micp.errors import OptionsError
 
@@ -174,7 +174,7 @@ def _coarse(block: "RodLengthSectorsData", shared: Any) -> tuple[dict | None, in
 
 
 @declare_custom_block("RodLengthSectors", rule="build")
-class RodLengthSectorsData(BlockData):
+class RodLengthSectorsData(LibraryBlockData):
     """A rod of constant length ``L`` over the samples, by sectors (see the module docstring).
 
     Options: ``vectors``, ``sign`` (1), ``sectors`` (M = 8), ``facets`` (P = 32), ``bound``

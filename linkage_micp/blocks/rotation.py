@@ -26,10 +26,10 @@ import math
 from typing import TYPE_CHECKING
 
 from pyomo.common.config import Bool, ConfigDict, ConfigValue, In, NonNegativeInt, PositiveFloat, PositiveInt
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Binary, Block, Constraint, Expression, Reference, Var
 
-from linkage_micp.blocks.base import parse_options, set_value
+from linkage_micp.blocks.base import LibraryBlockData, parse_options, set_value
 from linkage_micp.blocks.squares import SquareUpperPWL
 
 if TYPE_CHECKING:
@@ -85,7 +85,7 @@ def _radius_upper(b, d):
 
 
 @declare_custom_block(name="CrankRotation", rule="build")
-class CrankRotationData(BlockData):
+class CrankRotationData(LibraryBlockData):
     """Eq. rotation: ``N_0^{d+1} - c = R(+-2 pi/T) (N_0^d - c)``, exact linear big-M.
 
     Usage: ``m.crank = CrankRotation(positions=m.mechanism.N, centre=m.mechanism.c, node=0, box=B,
@@ -112,6 +112,7 @@ class CrankRotationData(BlockData):
 
     def build(self, *args, positions, centre=None, **options) -> None:
         self.config = cfg = parse_options(self, self.CONFIG, options)
+        self.method = cfg.sos
         self.N = Reference(positions)
         self.samples = sorted({d for (i, d, _) in self.N.keys() if i == cfg.node})
         theta = 2 * math.pi / len(self.samples)

@@ -39,10 +39,10 @@ from typing import TYPE_CHECKING, Any
 
 from pyomo.common.config import ConfigDict, ConfigValue, PositiveFloat, PositiveInt
 from pyomo.contrib.fbbt.fbbt import compute_bounds_on_expr
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, Expression
 
-from linkage_micp.blocks.base import current, label, parse_options, set_value, violations
+from linkage_micp.blocks.base import LibraryBlockData, current, label, parse_options, set_value, violations
 from linkage_micp.blocks.sos import LogChoice
 from linkage_micp.errors import OptionsError
 
@@ -165,7 +165,7 @@ _CONFIG.declare("active", ConfigValue(
 
 
 @declare_custom_block("SectorCone", rule="build")
-class SectorConeData(BlockData):
+class SectorConeData(LibraryBlockData):
     """Sector constraints of one movable node at one sample (paper Eq. sectorFinal).
 
     Options: ``u``, ``v`` (pairs), ``orientation``, ``sectors`` (M >= 3), ``eps`` (0.0),

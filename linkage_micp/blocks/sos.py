@@ -37,7 +37,7 @@ from pyomo.common.config import ConfigDict, ConfigValue, In, PositiveInt
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Binary, Constraint, Expression, SOSConstraint, Var, value
 
-from linkage_micp.blocks.base import current, label, parse_options, set_value, var_list
+from linkage_micp.blocks.base import LibraryBlockData, current, label, parse_options, set_value, var_list
 from linkage_micp.encodings import (
     Code,
     LogBranching,
@@ -124,7 +124,7 @@ _SOS_CONFIG.declare("active", ConfigValue(
 ))
 
 
-class _LogSOSData(BlockData):
+class _LogSOSData(LibraryBlockData):
     """Shared construction of :class:`LogSOS1` and :class:`LogSOS2` (see their docstrings)."""
 
     CONFIG = _SOS_CONFIG
@@ -237,7 +237,7 @@ _CHOICE_CONFIG.declare("active", ConfigValue(
 
 
 @declare_custom_block("LogChoice", rule="build")
-class LogChoiceData(BlockData):
+class LogChoiceData(LibraryBlockData):
     """Choose one of ``n`` alternatives with ``B = ceil(log2(n))`` binaries (big-M disjunction).
 
     Options: ``n``, ``binaries`` (caller-made, ``B`` of them), ``active`` (1 default).

@@ -26,7 +26,7 @@ from pyomo.common.config import ConfigDict, ConfigValue, In, PositiveInt
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, Var
 
-from linkage_micp.blocks.base import current, label, parse_options, set_value
+from linkage_micp.blocks.base import LibraryBlockData, current, label, parse_options, set_value
 from linkage_micp.blocks.sos import LogSOS2
 from linkage_micp.encodings import breakpoints
 from linkage_micp.errors import OptionsError
@@ -83,7 +83,7 @@ _UPPER_CONFIG.declare("binaries", ConfigValue(
 
 
 @declare_custom_block("SquareUpperPWL", rule="build")
-class SquareUpperPWLData(BlockData):
+class SquareUpperPWLData(LibraryBlockData):
     """Piecewise-linear upper bound of ``x**2`` on ``[lo, hi]`` (paper Eq. upper).
 
     Options: ``x``, ``lo``, ``hi``, ``breakpoints`` (S >= 2), ``method`` ("log" default or
@@ -158,7 +158,7 @@ def _tangent_rule(b: "SquareLowerBoundData", i: int):
 
 
 @declare_custom_block("SquareLowerBound", rule="build")
-class SquareLowerBoundData(BlockData):
+class SquareLowerBoundData(LibraryBlockData):
     """Lower bound ``s >= x**2`` for ``x`` in ``[lo, hi]``, exact or by tangent cuts.
 
     Options: ``x``, ``s``, ``lo``, ``hi``, ``method`` ("tangent" default or "conic"),

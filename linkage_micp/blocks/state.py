@@ -22,10 +22,10 @@ with symmetry breaking (node ``1`` is fixed and used).
 from __future__ import annotations
 
 from pyomo.common.config import Bool, ConfigDict, ConfigValue, PositiveFloat, PositiveInt
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, Reference
 
-from linkage_micp.blocks.base import parse_options, record
+from linkage_micp.blocks.base import LibraryBlockData, parse_options
 from linkage_micp.blocks.mechanism import Mechanism
 from linkage_micp.errors import OptionsError
 
@@ -71,7 +71,7 @@ def _fixed_order(b, i):
 
 
 @declare_custom_block(name="NodeState", rule="build")
-class NodeStateData(BlockData):
+class NodeStateData(LibraryBlockData):
     """Eq. state: ``U_i`` (used) and ``F_i`` (fixed) binaries, ``F_i <= U_i``, positions ``N``.
 
     Usage: ``m.state = NodeState(mechanism=m.mechanism, symmetry_breaking=True)`` (or
@@ -120,5 +120,4 @@ class NodeStateData(BlockData):
             self.F[1].fix(1)
             self.used_order = Constraint(_middle_pairs(self), rule=_used_order)
             self.fixed_order = Constraint(_middle_pairs(self), rule=_fixed_order)
-        record(self)
 

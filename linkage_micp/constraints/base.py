@@ -12,9 +12,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 import pyomo.environ as pyo
 from numpy.typing import ArrayLike
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 
-from ..blocks.base import record
+from ..blocks.base import LibraryBlockData
 from ..blocks.mechanism import MechanismData, Start
 from ..errors import OptionsError
 from ..kinematics import Simulation, simulate
@@ -72,7 +72,7 @@ class DesignConstraint(ABC):
 
 
 @declare_custom_block(name="DesignConstraintBlock", rule="build")
-class DesignConstraintBlockData(BlockData):
+class DesignConstraintBlockData(LibraryBlockData):
     """The block of design constraint ``constraints[k]`` at index ``k`` of
     ``model.design_constraints`` (:func:`apply_to_micp`, :func:`refine_extra`).
 
@@ -85,7 +85,6 @@ class DesignConstraintBlockData(BlockData):
         self.constraint = constraints[index[0]] if index else constraints[0]
         self.margin = float(margin)
         self.constraint.build(self)
-        record(self)
 
     @property
     def mechanism(self) -> MechanismData:
