@@ -21,13 +21,12 @@ equal to 1 — and the answer is mapped back to the caller's units, then re-simu
 Model names (for ``extra`` callbacks; every quantity is in normalized units, a user-unit point
 ``p`` is ``(p - m.offset[k]) / m.scale`` there):
 
+- ``m.mechanism``: the :class:`~linkage_micp.blocks.mechanism.Mechanism` block, with the MICP's
+  names (topology Params ``U``, ``F``), so that a constraint written against it holds in both
+  models; ``m.N``, ``m.c``, ``m.L`` are References to its variables;
 - ``m.D`` samples ``0..T-1``; ``m.NODE`` node indices (the linkage's order); ``m.XY`` = {0, 1};
-- ``m.N[i, d, k]`` coordinate ``k`` (0 = x, 1 = y) of node ``i`` at sample ``d``;
-- ``m.mechanism``: the :class:`~linkage_micp.blocks.mechanism.Mechanism` block of the MICP's
-  names (poses ``N``, crank centre ``c``, radius ``r``, rod lengths ``L``, topology Params ``U``,
-  ``F``, normalization), so that a constraint written against it holds in both models; ``m.N``,
-  ``m.c`` and ``m.L`` are References to its variables;
-- ``m.c[k]`` crank centre; ``m.mechanism.r`` crank radius; ``m.L[p, i]`` length of rod ``(p, i)``
+- ``m.N[i, d, k]`` coordinate ``k`` (0 = x, 1 = y) of node ``i`` at sample ``d``; ``m.c[k]``
+  crank centre; ``m.mechanism.r`` crank radius; ``m.L[p, i]`` length of rod ``(p, i)``
   (``m.ROD`` lists the rods as in ``Linkage.rods``);
 - ``m.e[d, k]`` the end effector's residual at sample ``d``;
 - sets ``m.FIXED`` (fixed-node indices) and ``m.DYAD`` (``(i, p1, p2)`` per movable node);
@@ -195,16 +194,9 @@ def _error_rule(m):
     return sum(m.e[d, k] ** 2 for d in m.D for k in m.XY)
 
 
-def build_refine_model(
-    linkage: Linkage,
-    target: np.ndarray,
-    *,
-    min_transmission_angle: float,
-    box: float | None,
-    min_length: float,
-    timing: str = "timed",
-    frame: Normalization | None = None,
-) -> pe.ConcreteModel:
+def build_refine_model(linkage: Linkage, target: np.ndarray, *, min_transmission_angle: float, box: float | None,
+                       min_length: float, timing: str = "timed", frame: Normalization | None = None
+                       ) -> pe.ConcreteModel:
     """The Eq. NLP model for ``linkage``'s topology and a normalized ``target`` ``(T, 2)``.
 
     ``linkage`` must already be in normalized units; its geometry sets ``m.motor_node``,
@@ -378,20 +370,10 @@ def _refine_once(
     shape = (len(unit_target), len(linkage.nodes), 2)
     angles = (crank_angles(len(unit_target)) if timing == "timed"
               else match_timing(normalized, unit_target, closed=closed).angles)
-    positions = (
-        _initial_positions(normalized, angles)
-        if initial_positions is None
-        else frame.to_unit(_check_initial_positions(initial_positions, shape))
-    )
-    m = build_refine_model(
-        normalized,
-        unit_target,
-        min_transmission_angle=min_transmission_angle,
-        box=box,
-        min_length=min_length,
-        timing=timing,
-        frame=frame,
-    )
+    positions = (_initial_positions(normalized, angles) if initial_positions is None
+                 else frame.to_unit(_check_initial_positions(initial_positions, shape)))
+    m = build_refine_model(normalized, unit_target, min_transmission_angle=min_transmission_angle, box=box,
+                           min_length=min_length, timing=timing, frame=frame)
     _initialize(m, normalized, positions)
     if timing == "free":
         _initialize_angles(m, angles)
