@@ -70,11 +70,6 @@ class Start:
     direction: int
     angles: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
-    @property
-    def arms(self) -> np.ndarray:
-        """``(T, 2)``: the crank rod ``N_motor^d - c`` (the motor is node 0 of the MICP)."""
-        return self.positions[:, 0] - self.centre
-
 
 def _at_least_three(value: object) -> int:
     count = int(value)  # type: ignore[call-overload]
@@ -222,16 +217,6 @@ class MechanismData(LibraryBlockData):
             cos, sin = math.cos(2 * math.pi * j / CIRCLE_POINTS), math.sin(2 * math.pi * j / CIRCLE_POINTS)
             out.append(centre + float(normal[0]) * (cos * vx - sin * vy) + float(normal[1]) * (sin * vx + cos * vy))
         return out
-
-    def circle_points(self) -> np.ndarray | None:
-        """``(CIRCLE_POINTS, 2)``: the crank circle at the current values (None when unset)."""
-        values = [self.c[k].value for k in AXES] + [self.N[self.motor, 0, k].value for k in AXES]
-        if any(v is None for v in values):
-            return None
-        centre, arm = np.asarray(values[:2]), np.asarray(values[2:]) - np.asarray(values[:2])
-        phi = 2 * math.pi * np.arange(CIRCLE_POINTS) / CIRCLE_POINTS
-        return centre + np.stack([np.cos(phi) * arm[0] - np.sin(phi) * arm[1],
-                                  np.sin(phi) * arm[0] + np.cos(phi) * arm[1]], axis=1)
 
     def position(self, i: int, d: int = 0) -> tuple[float | None, float | None]:
         """Node ``i`` at sample ``d`` at the current values (None where unset)."""
