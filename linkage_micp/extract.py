@@ -13,13 +13,15 @@ verdict; the exact, re-simulated error is :func:`linkage_micp.kinematics.traject
     exact = trajectory_error(linkage, target)       # target in user units
     print(linkage.extra["micp_objective"], exact.rms_rel, exact.assembles)
 
-``set_start(model, linkage)`` is the converse: it writes a linkage (user units) onto EVERY
-variable of the model — positions at every sample by exact simulation, binaries, flows, rod
-vectors, rod lengths (``L`` and their sector choices, or squared lengths and SOS2 weights), log
-binaries, sector choices, errors — so that
-``solve(model, warmstart=True)`` hands the solver a complete feasible MIP start. Node labels are
-symmetric, so the linkage is relabelled in the model's symmetry-breaking order first (motor,
-fixed nodes, movable nodes, unused nodes, end effector).
+``set_start(model, linkage)`` is the converse: it simulates the linkage (user units) at the
+samples, relabels it in the model's symmetry-breaking order (motor, fixed nodes, movable nodes,
+unused nodes, end effector; node labels are symmetric), and hands the result, a
+:class:`~linkage_micp.blocks.mechanism.Start` in model units, to the ``assign(start)`` hook of
+every block of the model, parents first: the mechanism's poses and binaries, then each block's
+own variables (flows, rod vectors, lengths and their sector choices or squared lengths and SOS2
+weights, log binaries, sector choices, errors, design constraints' choices), so that
+``solve(model, warmstart=True)`` hands the solver a complete feasible MIP start. A block with
+variables of its own and no hook (a user's block) is left to the solver to complete.
 """
 
 from __future__ import annotations
@@ -225,8 +227,9 @@ def set_start(model: pyo.ConcreteModel, linkage: Linkage, angles: ArrayLike | No
     ``angles``: the crank angle of each sample (default ``2*pi*d/T``); with free timing, e.g.
     the matched angles of :func:`linkage_micp.timing.match_timing`.
 
-    Returns True when the start is complete and satisfies every constraint of the model within
-    :data:`TOLERANCE` (see :func:`constraint_violations`); False when the linkage has too many
+    Returns True when the start satisfies every constraint of the blocks it writes within
+    :data:`TOLERANCE` (:func:`start_violations`; the blocks left to the solver are not
+    counted); False when the linkage has too many
     nodes, does not assemble at the samples, or violates a constraint (e.g. a rod shorter than
     ``min_length``, a pose outside the box, or an angle outside the sectors) — the values are
     still written as far as possible, which a solver may complete.
