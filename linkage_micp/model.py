@@ -7,8 +7,13 @@ it unsolved. The model carries:
 
 * ``model.normalization`` (user units -> normalized units), ``model.micp_options`` (the
   :class:`MICPOptions`), ``model.target_unit`` (the normalized target, ``(T, 2)``);
+* ``mechanism`` (:class:`~linkage_micp.blocks.mechanism.Mechanism`): the mechanism's variables
+  shared with the refinement model (poses ``N``, crank centre ``c``, node binaries ``U``, ``F``,
+  with the "sector" relaxation the crank radius ``r`` and rod lengths ``L[i, s]``, and the
+  normalization ``scale``, ``offset``); design constraints and users' blocks are written
+  against it;
 * one named block per idea of the paper, also listed in ``model.handles``:
-  ``state`` (Eq. state, positions ``N``), ``connectivity`` (Eq. connectivity), ``influence``
+  ``state`` (Eq. state, on the mechanism's ``U``, ``F``, ``N``), ``connectivity`` (Eq. connectivity), ``influence``
   (Eq. balance), ``drive`` (Eq. balance2), ``rods`` (Eq. distanceDef), ``lengths``
   (constant rod lengths, see below), ``crank`` (Eq. rotation, Eq. distanceDefMotor),
   ``sectors`` (Eq. sectorFinal, indexed by ``(node, sample)``, each holding ``.cone``),
@@ -35,7 +40,7 @@ left half of the box and solve::
     import pyomo.environ as pyo
     from linkage_micp.model import MICPOptions, build_model
     m = build_model(target, MICPOptions(max_nodes=4))
-    m.centre_left = pyo.Constraint(expr=m.crank.c[0] <= 0.0)   # normalized units
+    m.centre_left = pyo.Constraint(expr=m.mechanism.c[0] <= 0.0)   # normalized units
     result = solve(m, solver="highs", time_limit=60)             # linkage_micp.solve
 
 Every option of :class:`MICPOptions` is a switch for ablation studies.
@@ -45,7 +50,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -59,6 +64,7 @@ from linkage_micp.blocks.crank_order import CrankOrder
 from linkage_micp.blocks.distance import RodVectors
 from linkage_micp.blocks.equidistance import Equidistance
 from linkage_micp.blocks.flow import InfluenceFlow, MotorFlow
+from linkage_micp.blocks.mechanism import Mechanism
 from linkage_micp.blocks.min_length import MinLength
 from linkage_micp.blocks.rod_length import RodLengthSectors
 from linkage_micp.blocks.objective import TrajectoryObjective
@@ -84,15 +90,51 @@ ANCHOR_CUTS = ("fixed", "all", "none")
 ANCHOR_PRECISION = 0.01
 """The anchor bounds are computed to ``ANCHOR_PRECISION * weight`` (finer cannot change a proof)."""
 
-HANDLES = ("state", "connectivity", "influence", "drive", "rods", "lengths", "min_length",
+HANDLES = ("mechanism", "state", "connectivity", "influence", "drive", "rods", "lengths", "min_length",
            "crank", "crank_min_length", "crank_length", "crank_order", "orientation", "sectors", "objective",
            "anchor")
 """Names of the model's blocks; ``model.handles`` holds those the chosen options build."""
 
 
 @dataclass(frozen=True)
+class _Domain:
+    """What an option of :class:`MICPOptions` admits: ``admits(value)`` and its ``text``."""
+
+    admits: Callable[[object], bool]
+    text: str
+
+
+def _is_integer(value: object) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer))
+
+
+def _integer(low: int, optional: bool = False) -> dict[str, _Domain]:
+    """Field metadata: an integer ``>= low`` (or None when ``optional``)."""
+    text = f"an integer >= {low}" + (" or None" if optional else "")
+    return {"domain": _Domain(lambda v: (optional and v is None) or (_is_integer(v) and v >= low), text)}
+
+
+def _number(positive: bool = False) -> dict[str, _Domain]:
+    """Field metadata: a finite number ``> 0`` (``positive``) or ``>= 0``."""
+    def admits(v: object) -> bool:
+        return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+                and math.isfinite(v) and (v > 0 if positive else v >= 0))
+    return {"domain": _Domain(admits, f"a finite number {'> 0' if positive else '>= 0'}")}
+
+
+def _one_of(values: tuple[str, ...]) -> dict[str, _Domain]:
+    """Field metadata: one of ``values``."""
+    return {"domain": _Domain(lambda v: v in values, f"one of {values}")}
+
+
+@dataclass(frozen=True)
 class MICPOptions:
     """Options of :func:`build_model`; each one is a switch for ablation.
+
+    Each option's domain is declared on its field (``metadata["domain"]``) and checked on
+    construction: a value outside it raises :class:`~linkage_micp.errors.OptionsError` naming the
+    option, what it admits and the value given; options that constrain one another (the angle
+    margin and the sectors, the shortest rod and the box, free timing) are checked after.
 
     Attributes:
         max_nodes: K, the most nodes (motor + fixed + movable, end effector included), >= 3.
@@ -156,42 +198,34 @@ class MICPOptions:
             ``anchor_cuts`` "fixed" or "none" (the crank-pin bound assumes timed angles).
     """
 
-    max_nodes: int = 4
-    length_relaxation: str = "sector"
-    length_sectors: int | None = None
-    length_facets: int = 32
-    pieces: int = 9
-    box: float = 1.5
-    min_length: float = 0.1
-    sectors: int = 8
+    max_nodes: int = field(default=4, metadata=_integer(3))
+    length_relaxation: str = field(default="sector", metadata=_one_of(("sector", "pwl")))
+    length_sectors: int | None = field(default=None, metadata=_integer(2, optional=True))
+    length_facets: int = field(default=32, metadata=_integer(4))
+    pieces: int = field(default=9, metadata=_integer(2))
+    box: float = field(default=1.5, metadata=_number(positive=True))
+    min_length: float = field(default=0.1, metadata=_number())
+    sectors: int = field(default=8, metadata=_integer(3))
     sector_epsilon: float = 0.0
-    weight: float = 1e-4
-    sos: str = "log"
-    quadratic: str = "outer"
-    tangent_cuts: int = 65
+    weight: float = field(default=1e-4, metadata=_number())
+    sos: str = field(default="log", metadata=_one_of(("log", "native")))
+    quadratic: str = field(default="outer", metadata=_one_of(("conic", "outer")))
+    tangent_cuts: int = field(default=65, metadata=_integer(2))
     symmetry_breaking: bool = True
     per_sample_lengths: bool = True
     motor_square_sample0: bool = True
-    anchor_cuts: str = "fixed"
+    anchor_cuts: str = field(default="fixed", metadata=_one_of(ANCHOR_CUTS))
     topology: Topology | None = None
     kinds: Mapping[int, str] = field(default_factory=dict)
     parents: Mapping[int, tuple[int, int]] = field(default_factory=dict)
     timing: str = "timed"
 
     def __post_init__(self) -> None:
-        _check_int(self, "max_nodes", 3)
-        _check_int(self, "pieces", 2)
-        _check_int(self, "sectors", 3)
-        _check_int(self, "tangent_cuts", 2)
-        if self.length_sectors is not None:
-            _check_int(self, "length_sectors", 2)
-        _check_int(self, "length_facets", 4)
-        for name in ("box", "min_length", "weight"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)) or value < 0 or (
-                    name == "box" and value == 0):
-                raise OptionsError(f"MICPOptions: option {name!r} must be a finite number "
-                                   f"{'> 0' if name == 'box' else '>= 0'}, got {value!r}")
+        for option in fields(self):
+            domain = option.metadata.get("domain")
+            value = getattr(self, option.name)
+            if domain is not None and not domain.admits(value):
+                raise OptionsError(f"MICPOptions: option {option.name!r} must be {domain.text}, got {value!r}")
         try:
             guaranteed_angle_range(self.sectors, float(self.sector_epsilon))
         except (OptionsError, TypeError, ValueError) as err:
@@ -200,12 +234,6 @@ class MICPOptions:
         if self.min_length > 2 * self.box:
             raise OptionsError(f"MICPOptions: option 'min_length' = {self.min_length} is longer than any "
                                f"rod in the box of half-width {self.box}; lower min_length or raise box")
-        for name, allowed in (("sos", ("log", "native")), ("quadratic", ("conic", "outer")),
-                              ("length_relaxation", ("sector", "pwl")),
-                              ("anchor_cuts", ANCHOR_CUTS)):
-            if getattr(self, name) not in allowed:
-                raise OptionsError(f"MICPOptions: option {name!r} must be one of {allowed}, "
-                                   f"got {getattr(self, name)!r}")
         try:
             check_timing(self.timing)
         except OptionsError as err:
@@ -235,12 +263,6 @@ class MICPOptions:
             values["kinds"], values["parents"] = {}, {}
         values.update(changes)
         return MICPOptions(**values)
-
-
-def _check_int(options: MICPOptions, name: str, low: int) -> None:
-    value = getattr(options, name)
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise OptionsError(f"MICPOptions: option {name!r} must be an integer >= {low}, got {value!r}")
 
 
 def _topology_pins(options: MICPOptions) -> tuple[dict[int, str], dict[int, tuple[int, int]]]:
@@ -299,6 +321,10 @@ def _on_time(m: pyo.ConcreteModel, stage: str) -> None:
                              f"(stopped at {stage}); give more time, or fewer nodes or samples")
 
 
+_LOWER = {"outer": "tangent", "conic": "conic"}
+"""The blocks' ``lower`` option of each :attr:`MICPOptions.quadratic`."""
+
+
 def _sector_rule(b, i, d):
     """Eq. sectorFinal for node ``i`` at sample ``d``: cones on ``u = -D[i,0]``, ``v = -D[i,1]``
     (the rods ``P1 - N``, ``P2 - N``), orientation binary shared across samples."""
@@ -331,7 +357,7 @@ def _add_pwl_lengths(m: pyo.ConcreteModel, options: MICPOptions) -> None:
     """Eq. equidistant, Eq. upper and Eq. miniLength on squared lengths (the paper's form)."""
     m.lengths = Equidistance(vectors=m.rods.D, active=m.state.movable, box=options.box,
                              breakpoints=options.pieces, sos=options.sos,
-                             lower="conic" if options.quadratic == "conic" else "tangent",
+                             lower=_LOWER[options.quadratic],
                              tangents=options.tangent_cuts, per_sample=options.per_sample_lengths)
     m.min_length = MinLength(lengths=m.lengths.l, active=m.state.movable, min_length=options.min_length)
     m.crank_min_length = MinLength(lengths=m.crank.radius_upper, min_length=options.min_length)
@@ -348,6 +374,7 @@ def _add_sector_lengths(m: pyo.ConcreteModel, options: MICPOptions) -> None:
                                       sectors=options.length_sector_pairs, facets=options.length_facets,
                                       bound=2 * options.box, min_length=options.min_length)
     m.crank.squares.deactivate()
+    m.mechanism.bind_lengths(m.crank_length.L, {key: m.lengths[key].rod.L for key in m.rods.rods})
     if options.timing == "free":
         m.crank_order = CrankOrder(choices=m.crank_length.choice, turning=m.crank.g, sos=options.sos)
 
@@ -397,15 +424,15 @@ def build_model(target: ArrayLike, options: MICPOptions | None = None, *,
     m.normalization = norm
     m.micp_options = options
     m.target_unit = unit
-    m.state = NodeState(nodes=K, samples=T, box=B,
-                        symmetry_breaking=options.symmetry_breaking and not options.kinds)
+    m.mechanism = Mechanism(nodes=K, samples=T, box=B, scale=norm.scale, offset=norm.offset)
+    m.state = NodeState(mechanism=m.mechanism, symmetry_breaking=options.symmetry_breaking and not options.kinds)
     m.connectivity = Connectivity(used=m.state.U, fixed=m.state.F)
     flow_args = dict(used=m.state.U, fixed=m.state.F, connection=m.connectivity.C)
     m.influence = InfluenceFlow(**flow_args)
     m.drive = MotorFlow(**flow_args)
     m.rods = RodVectors(positions=m.state.N, parents=m.connectivity.P, used=m.state.U,
                         fixed=m.state.F, box=B)
-    m.crank = CrankRotation(positions=m.state.N, node=0, box=B, breakpoints=S, sos=options.sos,
+    m.crank = CrankRotation(positions=m.mechanism.N, centre=m.mechanism.c, node=0, box=B, breakpoints=S, sos=options.sos,
                             all_samples=not options.motor_square_sample0, rotation=options.timing == "timed")
     _on_time(m, "rod vectors and crank")
     m.orientation = pyo.Var(range(2, K), within=pyo.Binary, initialize=1)
@@ -416,7 +443,7 @@ def build_model(target: ArrayLike, options: MICPOptions | None = None, *,
         _add_sector_lengths(m, options)
     _on_time(m, "sectors and rod lengths")
     m.objective = TrajectoryObjective(positions=m.state.N, used=m.state.U, target=unit, node=K - 1,
-                                      weight=options.weight, quadratic=options.quadratic,
+                                      weight=options.weight, lower=_LOWER[options.quadratic],
                                       tangents=options.tangent_cuts, box=B)
     _on_time(m, "objective")
     _add_anchor_cuts(m, options)

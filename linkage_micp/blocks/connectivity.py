@@ -24,8 +24,16 @@ Binaries: ``sum_{i=2}^{K-1} 2 i = K(K-1) - 2``.
 
 from __future__ import annotations
 
-from pyomo.core.base.block import BlockData, declare_custom_block
+from typing import TYPE_CHECKING
+
+from pyomo.common.config import ConfigDict, ConfigValue
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Binary, Constraint, Expression, Reference, Var
+
+from linkage_micp.blocks.base import LibraryBlockData, set_value
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["Connectivity", "ConnectivityData"]
 
@@ -67,7 +75,7 @@ def _node1_static(b):
 
 
 @declare_custom_block(name="Connectivity", rule="build")
-class ConnectivityData(BlockData):
+class ConnectivityData(LibraryBlockData):
     """Eq. connectivity: parent-slot binaries ``P[i, s, j]`` and connections ``C[i, j]``.
 
     Usage: ``m.conn = Connectivity(used=m.state.U, fixed=m.state.F)``; the node count is the
@@ -75,9 +83,14 @@ class ConnectivityData(BlockData):
     ``slot_choice``, ``distinct_used``, ``slot_order``, ``node1_static``.
     """
 
-    def build(self, *args, used, fixed) -> None:
-        self.U = Reference(used)
-        self.F = Reference(fixed)
+    CONFIG = ConfigDict()
+    CONFIG.declare("used", ConfigValue(default=None, description="U: the used binaries per node (Eq. state)"))
+    CONFIG.declare("fixed", ConfigValue(default=None, description="F: the fixed binaries per node (Eq. state)"))
+
+    def build(self, *args, **options) -> None:
+        cfg = self.options(options, "used", "fixed")
+        self.U = Reference(cfg.used)
+        self.F = Reference(cfg.fixed)
         count = len(self.U)
         self.node_count = count
         self.P = Var(_candidates(count), within=Binary, initialize=0)
@@ -86,6 +99,12 @@ class ConnectivityData(BlockData):
         self.distinct_used = Constraint(_edges(count), rule=_distinct_used)
         self.slot_order = Constraint(range(2, count), rule=_slot_order)
         self.node1_static = Constraint(rule=_node1_static)
+
+    def assign(self, start: Start) -> None:
+        """The start's parents: ``P[i, s, j] = 1`` exactly for parent ``j`` in slot ``s``."""
+        for (i, s, j), var in self.P.items():
+            pair = start.parents.get(i)
+            set_value(var, 1.0 if pair is not None and pair[s] == j else 0.0)
 
     def parents_of(self, i: int) -> tuple[int, int] | None:
         """The two parents chosen for node ``i`` at the current values (``None`` if none)."""

@@ -34,14 +34,18 @@ open path's unused part of the turn.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pyomo.common.config import ConfigDict, ConfigValue, In
 from pyomo.core.base.block import BlockData, declare_custom_block
 from pyomo.environ import Constraint, Expression, Var, value
 
-from linkage_micp.blocks.sos import LogChoiceData, LogSOS1, label, parse_options
+from linkage_micp.blocks.base import LibraryBlockData, label, parse_options
+from linkage_micp.blocks.sos import LogChoiceData, LogSOS1
 from linkage_micp.errors import OptionsError
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["CrankOrder", "CrankOrderData"]
 
@@ -92,7 +96,7 @@ def _choices(block: BlockData, given: Any) -> dict:
 
 
 @declare_custom_block("CrankOrder", rule="build")
-class CrankOrderData(BlockData):
+class CrankOrderData(LibraryBlockData):
     """The crank pin's sectors advance in the turning sense with one wrap (module docstring).
 
     Options: ``choices`` (sample -> LogChoice over 2M sectors), ``turning`` (the direction
@@ -111,6 +115,7 @@ class CrankOrderData(BlockData):
     def build(self, *index: Any, **options: Any) -> None:
         """Add the sector indices, the wrapping step and the order constraints."""
         cfg = parse_options(self, self.CONFIG, options)
+        self.method = cfg.sos
         choices = _choices(self, cfg.choices)
         self.samples = sorted(choices)
         self.choices = choices
@@ -125,7 +130,7 @@ class CrankOrderData(BlockData):
         self.ccw = Constraint(steps, rule=_ccw_rule)
         self.cw = Constraint(steps, rule=_cw_rule)
 
-    def assign(self) -> None:
+    def assign(self, start: Start | None = None) -> None:
         """Set the wrap weights (and their binaries) for a start from the current sector
         binaries and turning: ``wrap = 1`` on the first step whose sector index goes against
         the turning sense (on step ``T-1`` when none does)."""

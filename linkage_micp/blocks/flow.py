@@ -17,8 +17,18 @@ Binaries: none (flows are continuous).
 
 from __future__ import annotations
 
-from pyomo.core.base.block import BlockData, declare_custom_block
+from collections import deque
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
+
+from pyomo.common.config import ConfigDict, ConfigValue
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, NonNegativeReals, Reference, Var
+
+from linkage_micp.blocks.base import LibraryBlockData, set_value
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["InfluenceFlow", "InfluenceFlowData", "MotorFlow", "MotorFlowData"]
 
@@ -51,17 +61,61 @@ def _motor_balance(b, n):
     return inflow - out == b.U[n] - b.F[n]
 
 
-class _FlowData(BlockData):
+def _route(edges: Mapping[int, list[int]], start: int, goal: Callable[[int], bool]) -> list[int] | None:
+    """A path from ``start`` to a node where ``goal(node)`` holds, along ``edges`` (BFS)."""
+    previous, queue = {start: None}, deque([start])
+    while queue:
+        node = queue.popleft()
+        if goal(node):
+            path = [node]
+            while previous[path[-1]] is not None:
+                path.append(previous[path[-1]])
+            return path[::-1]
+        for nxt in edges.get(node, []):
+            if nxt not in previous:
+                previous[nxt] = node
+                queue.append(nxt)
+    return None
+
+
+def _child_lists(parents: Mapping[int, tuple[int, int]]) -> dict[int, list[int]]:
+    children: dict[int, list[int]] = {}
+    for i, pair in parents.items():
+        for j in pair:
+            children.setdefault(j, []).append(i)
+    return children
+
+
+class _FlowData(LibraryBlockData):
     """Shared wiring: references to ``U``, ``F``, ``C`` and flow variables ``f[i, j]``."""
 
-    def _wire(self, used, fixed, connection) -> None:
-        self.U = Reference(used)
-        self.F = Reference(fixed)
-        self.C = Reference(connection)
+    CONFIG = ConfigDict()
+    CONFIG.declare("used", ConfigValue(default=None, description="U: the used binaries per node (Eq. state)"))
+    CONFIG.declare("fixed", ConfigValue(default=None, description="F: the fixed binaries per node (Eq. state)"))
+    CONFIG.declare("connection", ConfigValue(default=None, description="C[i, j]: node j is a parent of i"))
+
+    def _wire(self, options) -> None:
+        cfg = self.options(options, "used", "fixed", "connection")
+        self.U = Reference(cfg.used)
+        self.F = Reference(cfg.fixed)
+        self.C = Reference(cfg.connection)
         self.node_count = len(self.U)
         self.edges = list(self.C.keys())
         self.f = Var(self.edges, within=NonNegativeReals, bounds=(0, self.node_count - 1), initialize=0.0)
         self.capacity = Constraint(self.edges, rule=_capacity)
+
+    def _assign_routes(self, edges: Mapping[int, list[int]], routes) -> None:
+        """One unit along each ``(source, goal)`` route of ``routes``; the flows are left as they
+        are when a route does not exist (the start then breaks the balance)."""
+        flows = {key: 0.0 for key in self.f}
+        for source, goal in routes:
+            path = _route(edges, source, goal)
+            if path is None:
+                return
+            for j, i in zip(path, path[1:]):
+                flows[i, j] += 1.0
+        for key, amount in flows.items():
+            set_value(self.f[key], amount)
 
 
 @declare_custom_block(name="InfluenceFlow", rule="build")
@@ -71,9 +125,14 @@ class InfluenceFlowData(_FlowData):
     Usage: ``m.influence = InfluenceFlow(used=m.state.U, fixed=m.state.F, connection=m.conn.C)``.
     """
 
-    def build(self, *args, used, fixed, connection) -> None:
-        self._wire(used, fixed, connection)
+    def build(self, *args, **options) -> None:
+        self._wire(options)
         self.balance = Constraint(range(self.node_count - 1), rule=_influence_balance)
+
+    def assign(self, start: Start) -> None:
+        """One unit from every used node of the start down to the end effector."""
+        end = self.node_count - 1
+        self._assign_routes(_child_lists(start.parents), [(n, lambda x: x == end) for n in start.kinds])
 
 
 @declare_custom_block(name="MotorFlow", rule="build")
@@ -83,7 +142,14 @@ class MotorFlowData(_FlowData):
     Usage: ``m.drive = MotorFlow(used=m.state.U, fixed=m.state.F, connection=m.conn.C)``.
     """
 
-    def build(self, *args, used, fixed, connection) -> None:
-        self._wire(used, fixed, connection)
+    def build(self, *args, **options) -> None:
+        self._wire(options)
         self.not_from_fixed = Constraint(self.edges, rule=_not_from_fixed)
         self.balance = Constraint(range(1, self.node_count), rule=_motor_balance)
+
+    def assign(self, start: Start) -> None:
+        """One unit from the motor to every movable node of the start, through movable nodes."""
+        kinds = start.kinds
+        driving = {j: kids for j, kids in _child_lists(start.parents).items() if kinds.get(j) != "fixed"}
+        movable = [n for n, kind in kinds.items() if kind == "movable"]
+        self._assign_routes(driving, [(0, lambda x, n=n: x == n) for n in movable])

@@ -23,13 +23,17 @@ drops the fixed steps; :class:`~linkage_micp.blocks.crank_order.CrankOrder` then
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from pyomo.common.config import Bool, ConfigDict, ConfigValue, In, NonNegativeInt, PositiveFloat, PositiveInt
-from pyomo.core.base.block import BlockData, declare_custom_block
+from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Binary, Block, Constraint, Expression, Reference, Var
 
-from linkage_micp.blocks.sos import parse_options
+from linkage_micp.blocks.base import LibraryBlockData, parse_options, set_value
 from linkage_micp.blocks.squares import SquareUpperPWL
+
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
 
 __all__ = ["CrankRotation", "CrankRotationData"]
 
@@ -81,11 +85,12 @@ def _radius_upper(b, d):
 
 
 @declare_custom_block(name="CrankRotation", rule="build")
-class CrankRotationData(BlockData):
+class CrankRotationData(LibraryBlockData):
     """Eq. rotation: ``N_0^{d+1} - c = R(+-2 pi/T) (N_0^d - c)``, exact linear big-M.
 
-    Usage: ``m.crank = CrankRotation(positions=m.state.N, node=0, box=B, breakpoints=9,
-    sos="log", all_samples=False, rotation=True)``. Components: ``c[a]`` (crank centre, in ``[-B, B]``),
+    Usage: ``m.crank = CrankRotation(positions=m.mechanism.N, centre=m.mechanism.c, node=0, box=B,
+    breakpoints=9, sos="log", all_samples=False, rotation=True)``. Components: ``c[a]`` (crank
+    centre, in ``[-B, B]``; a Reference to ``centre`` when given, else a Var of its own),
     ``g`` (1 = counter-clockwise), ``V[d, a]`` (crank rod expression), ``big_m``, constraints
     ``ccw_*``, ``cw_*``, ``squares[d, a].pwl`` and ``radius_upper[d]`` (upper bound of
     ``|V^d|^2``) for the bounded samples.
@@ -105,13 +110,17 @@ class CrankRotationData(BlockData):
                                            description="the fixed steps R(+-2 pi/T) between samples "
                                                        "(False: free timing)"))
 
-    def build(self, *args, positions, **options) -> None:
+    def build(self, *args, positions, centre=None, **options) -> None:
         self.config = cfg = parse_options(self, self.CONFIG, options)
+        self.method = cfg.sos
         self.N = Reference(positions)
         self.samples = sorted({d for (i, d, _) in self.N.keys() if i == cfg.node})
         theta = 2 * math.pi / len(self.samples)
         self.big_m = 2 * cfg.box * (1 + abs(math.cos(theta)) + abs(math.sin(theta)))
-        self.c = Var(AXES, bounds=(-cfg.box, cfg.box), initialize=0.0)
+        if centre is None:
+            self.c = Var(AXES, bounds=(-cfg.box, cfg.box), initialize=0.0)
+        else:
+            self.c = Reference(centre)
         self.g = Var(within=Binary, initialize=1)
         self.V = Expression(self.samples, AXES, rule=_arm)
         if cfg.rotation:
@@ -122,6 +131,14 @@ class CrankRotationData(BlockData):
         bounded = self.samples if cfg.all_samples else self.samples[:1]
         self.squares = Block(bounded, AXES, rule=_square_rule)
         self.radius_upper = Expression(bounded, rule=_radius_upper)
+
+    def assign(self, start: Start) -> None:
+        """The turning binary ``g`` of the start's direction, and the centre when it is the
+        block's own (the squares' weights are assigned by their blocks)."""
+        set_value(self.g, 1.0 if start.direction > 0 else 0.0)
+        if not self.c.is_reference():
+            for a in AXES:
+                set_value(self.c[a], start.centre[a])
 
     @property
     def direction(self) -> int:

@@ -31,14 +31,13 @@ one block per index, add them from a module-level ``Block(m.I, rule=...)`` rule 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pyomo.common.config import ConfigDict, ConfigValue, In, PositiveInt
 from pyomo.core.base.block import BlockData, declare_custom_block
-from pyomo.core.base.indexed_component import IndexedComponent
 from pyomo.environ import Binary, Constraint, Expression, SOSConstraint, Var, value
 
+from linkage_micp.blocks.base import LibraryBlockData, current, label, parse_options, set_value, var_list
 from linkage_micp.encodings import (
     Code,
     LogBranching,
@@ -49,6 +48,9 @@ from linkage_micp.encodings import (
 )
 from linkage_micp.errors import OptionsError
 
+if TYPE_CHECKING:
+    from linkage_micp.blocks.mechanism import Start
+
 __all__ = [
     "LogChoice",
     "LogChoiceData",
@@ -56,43 +58,7 @@ __all__ = [
     "LogSOS1Data",
     "LogSOS2",
     "LogSOS2Data",
-    "label",
-    "parse_options",
-    "var_list",
 ]
-
-
-def label(block: BlockData) -> str:
-    """``LogSOS2 'm.sos'``: the block's component class and name, for error messages."""
-    kind = type(block.parent_component()).__name__
-    return f"{kind.removeprefix('Scalar').removeprefix('Indexed')} '{block.name}'"
-
-
-def parse_options(block: BlockData, config: ConfigDict, options: Mapping[str, Any]) -> ConfigDict:
-    """Validate a block's keyword options against ``config``; raise :class:`OptionsError`."""
-    try:
-        return config(dict(options))
-    except ValueError as err:
-        raise OptionsError(
-            f"{label(block)}: {err}. "
-            f"Valid options: {', '.join(config.keys())}"
-        ) from err
-
-
-def var_list(block: BlockData, option: str, items: Any) -> tuple:
-    """The variables of ``items`` (an indexed Var in index order, or an iterable of VarData)."""
-    if isinstance(items, IndexedComponent):
-        items = list(items.values())
-    elif not isinstance(items, Iterable):
-        items = [items]
-    items = tuple(items)
-    for v in items:
-        if not getattr(v, "is_variable_type", lambda: False)():
-            raise OptionsError(
-                f"{label(block)}: option {option!r} must hold variables, "
-                f"got {v!r}; pass a Var or a list of VarData"
-            )
-    return items
 
 
 def _binaries(block: BlockData, given: Any, n_bits: int) -> tuple:
@@ -158,7 +124,7 @@ _SOS_CONFIG.declare("active", ConfigValue(
 ))
 
 
-class _LogSOSData(BlockData):
+class _LogSOSData(LibraryBlockData):
     """Shared construction of :class:`LogSOS1` and :class:`LogSOS2` (see their docstrings)."""
 
     CONFIG = _SOS_CONFIG
@@ -195,6 +161,15 @@ class _LogSOSData(BlockData):
         bits = range(self.branching.n_bits)
         self.left = Constraint(bits, rule=_left_rule)
         self.right = Constraint(bits, rule=_right_rule)
+
+    def assign(self, start: Start | None = None) -> None:
+        """Binaries consistent with the current weights ("log"): ``z_l = 1`` exactly when a
+        nonzero weight lies in the branch ``L_l``."""
+        if self.method != "log":
+            return
+        support = {k for k, w in enumerate(self.weights) if current(w) > 1e-12}
+        for l, z in enumerate(self.binaries):
+            set_value(z, 1.0 if support & set(self.branching.left[l]) else 0.0)
 
 
 @declare_custom_block("LogSOS2", rule="build")
@@ -262,7 +237,7 @@ _CHOICE_CONFIG.declare("active", ConfigValue(
 
 
 @declare_custom_block("LogChoice", rule="build")
-class LogChoiceData(BlockData):
+class LogChoiceData(LibraryBlockData):
     """Choose one of ``n`` alternatives with ``B = ceil(log2(n))`` binaries (big-M disjunction).
 
     Options: ``n``, ``binaries`` (caller-made, ``B`` of them), ``active`` (1 default).
