@@ -21,9 +21,12 @@ equal to 1 — and the answer is mapped back to the caller's units, then re-simu
 Model names (for ``extra`` callbacks; every quantity is in normalized units, a user-unit point
 ``p`` is ``(p - m.offset[k]) / m.scale`` there):
 
+- ``m.mechanism``: the :class:`~linkage_micp.blocks.mechanism.Mechanism` block, with the MICP's
+  names (topology Params ``U``, ``F``), so that a constraint written against it holds in both
+  models; ``m.N``, ``m.c``, ``m.L`` are References to its variables;
 - ``m.D`` samples ``0..T-1``; ``m.NODE`` node indices (the linkage's order); ``m.XY`` = {0, 1};
-- ``m.N[i, d, k]`` coordinate ``k`` (0 = x, 1 = y) of node ``i`` at sample ``d``;
-- ``m.c[k]`` crank centre; ``m.r`` crank radius; ``m.L[p, i]`` length of rod ``(p, i)``
+- ``m.N[i, d, k]`` coordinate ``k`` (0 = x, 1 = y) of node ``i`` at sample ``d``; ``m.c[k]``
+  crank centre; ``m.mechanism.r`` crank radius; ``m.L[p, i]`` length of rod ``(p, i)``
   (``m.ROD`` lists the rods as in ``Linkage.rods``);
 - ``m.e[d, k]`` the end effector's residual at sample ``d``;
 - sets ``m.FIXED`` (fixed-node indices) and ``m.DYAD`` (``(i, p1, p2)`` per movable node);
@@ -62,6 +65,7 @@ from numpy.typing import ArrayLike
 from .errors import OptionsError
 from .kinematics import TrajectoryError, crank_angles, simulate, trajectory_error
 from .linkage import FIXED, Linkage
+from .blocks.mechanism import Mechanism
 from .nlp import NLPResult, solve_nlp
 from .target import Normalization, check_target, normalize
 from .timing import MatchedTiming, check_timing, match_timing
@@ -127,7 +131,7 @@ def _crank_step_rule(m, d, k):
 
 def _crank_radius_rule(m):
     """``|N_m^0 - c|^2 = r^2``."""
-    return sum((m.N[pe.value(m.motor_node), 0, k] - m.c[k]) ** 2 for k in m.XY) == m.r**2
+    return sum((m.N[pe.value(m.motor_node), 0, k] - m.c[k]) ** 2 for k in m.XY) == m.mechanism.r**2
 
 
 def _half_unit_rule(m, d):
@@ -190,22 +194,17 @@ def _error_rule(m):
     return sum(m.e[d, k] ** 2 for d in m.D for k in m.XY)
 
 
-def build_refine_model(
-    linkage: Linkage,
-    target: np.ndarray,
-    *,
-    min_transmission_angle: float,
-    box: float | None,
-    min_length: float,
-    timing: str = "timed",
-) -> pe.ConcreteModel:
+def build_refine_model(linkage: Linkage, target: np.ndarray, *, min_transmission_angle: float, box: float | None,
+                       min_length: float, timing: str = "timed", frame: Normalization | None = None
+                       ) -> pe.ConcreteModel:
     """The Eq. NLP model for ``linkage``'s topology and a normalized ``target`` ``(T, 2)``.
 
     ``linkage`` must already be in normalized units; its geometry sets ``m.motor_node``,
     ``m.step`` (``direction * 2*pi/T``) and the orientations, not the variables' values.
     ``timing="free"`` replaces the fixed crank steps by ordered angle variables (module docstring).
     ``box`` bounds every coordinate of ``m.N`` and ``m.c`` to ``[-box, box]``; ``min_length``
-    is the lower bound of ``m.r`` and ``m.L``.
+    is the lower bound of the crank radius ``m.mechanism.r`` and of ``m.L``. ``frame`` (default:
+    the identity) is the normalization, ``m.scale`` and ``m.offset``.
     """
     count, samples = len(linkage.nodes), len(target)
     dyads = [(i, *pair) for i, pair in enumerate(linkage.parent_indices) if pair is not None]
@@ -228,11 +227,16 @@ def build_refine_model(
     m.target = pe.Param(
         m.D, m.XY, initialize={(d, k): float(target[d, k]) for d in range(samples) for k in (0, 1)}
     )
-    bounds = (None, None) if box is None else (-box, box)
-    m.N = pe.Var(m.NODE, m.D, m.XY, bounds=bounds)
-    m.c = pe.Var(m.XY, bounds=bounds)
-    m.r = pe.Var(bounds=(min_length, None))
-    m.L = pe.Var(m.ROD, bounds=(min_length, None))
+    frame = Normalization(scale=1.0, offset=(0.0, 0.0)) if frame is None else frame
+    m.mechanism = Mechanism(nodes=count, samples=samples, box=box, kinds=[n.kind for n in linkage.nodes],
+                            motor=linkage.motor_index, end_effector=linkage.end_effector_index,
+                            rods=list(linkage.rods), min_length=min_length, scale=frame.scale,
+                            offset=tuple(frame.offset))
+    m.N = pe.Reference(m.mechanism.N)
+    m.c = pe.Reference(m.mechanism.c)
+    m.L = pe.Reference(m.mechanism.L)
+    m.scale = pe.Param(initialize=frame.scale)
+    m.offset = pe.Param(m.XY, initialize={k: float(frame.offset[k]) for k in (0, 1)})
     m.e = pe.Var(m.D, m.XY)
 
     if check_timing(timing) == "timed":
@@ -316,7 +320,7 @@ def _initialize(m: pe.ConcreteModel, linkage: Linkage, positions: np.ndarray) ->
         var.set_value(float(positions[d, ee, k] - pe.value(m.target[d, k])), skip_validation=True)
     for k in m.XY:
         m.c[k].set_value(linkage.motor.center[k], skip_validation=True)
-    m.r.set_value(linkage.motor.radius, skip_validation=True)
+    m.mechanism.r.set_value(linkage.motor.radius, skip_validation=True)
     for p, i in m.ROD:
         node = linkage.nodes[i]
         m.L[p, i].set_value(node.lengths[node.parents.index(linkage.nodes[p].id)], skip_validation=True)
@@ -366,21 +370,10 @@ def _refine_once(
     shape = (len(unit_target), len(linkage.nodes), 2)
     angles = (crank_angles(len(unit_target)) if timing == "timed"
               else match_timing(normalized, unit_target, closed=closed).angles)
-    positions = (
-        _initial_positions(normalized, angles)
-        if initial_positions is None
-        else frame.to_unit(_check_initial_positions(initial_positions, shape))
-    )
-    m = build_refine_model(
-        normalized,
-        unit_target,
-        min_transmission_angle=min_transmission_angle,
-        box=box,
-        min_length=min_length,
-        timing=timing,
-    )
-    m.scale = pe.Param(initialize=frame.scale)
-    m.offset = pe.Param(m.XY, initialize={k: float(frame.offset[k]) for k in (0, 1)})
+    positions = (_initial_positions(normalized, angles) if initial_positions is None
+                 else frame.to_unit(_check_initial_positions(initial_positions, shape)))
+    m = build_refine_model(normalized, unit_target, min_transmission_angle=min_transmission_angle, box=box,
+                           min_length=min_length, timing=timing, frame=frame)
     _initialize(m, normalized, positions)
     if timing == "free":
         _initialize_angles(m, angles)
