@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import LinkageFormatError
-from .outputs import atomic_path
+from .outputs import atomic_path, read_input
 
 __all__ = ["FORMAT", "MOTOR", "FIXED", "MOVABLE", "KINDS", "Motor", "Node", "Linkage"]
 
@@ -392,18 +392,8 @@ class Linkage:
 
     @classmethod
     def load(cls, path: str | Path) -> Linkage:
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise LinkageFormatError(f"cannot read linkage file {str(path)!r}: {exc.strerror}") from None
-        except UnicodeDecodeError as exc:
-            raise LinkageFormatError(f"{path}: not a UTF-8 text file (byte {exc.start}); give a "
-                                     "linkage-micp/1 JSON file") from None
-        try:
-            return cls.from_json(text)
-        except LinkageFormatError as exc:
-            raise LinkageFormatError(f"{path}: {exc}") from None
+        """Read a ``linkage-micp/1`` JSON file; errors are one line starting with the path."""
+        return read_input(path, cls.from_json, LinkageFormatError, "linkage file", "a linkage-micp/1 JSON file")
 
     # -- CAD export and notebook display (linkage_micp.cad, linkage_micp.display) ---------------
     def to_dxf(self, path: str | Path, t: float = 0.0, rod_width: float | None = None) -> Path:

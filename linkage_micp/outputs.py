@@ -1,4 +1,5 @@
-"""Output files and directories written whole or not at all, and one writer per directory.
+"""Output files and directories written whole or not at all, one writer per directory, and the
+one reader of input files (:func:`read_input`, its errors one line each).
 
 A run that fails or is interrupted must not leave a half-written file, nor a previous run's
 ``linkage.json`` beside its new ``report.json``; two runs into one directory must not mix their
@@ -33,10 +34,14 @@ import shutil
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TypeVar
 
-from .errors import OptionsError, OutputBusyError
+from .errors import LinkageMicpError, OptionsError, OutputBusyError
 
-__all__ = ["RESULT_FILES", "is_result_entry", "check_directory", "reserve", "atomic_path", "atomic_directory"]
+__all__ = ["RESULT_FILES", "is_result_entry", "check_directory", "reserve", "atomic_path", "atomic_directory",
+           "read_input"]
+
+T = TypeVar("T")
 
 RESULT_FILES = frozenset({"report.json", "linkage.json", "figure.png", "animation.gif", "verification.json"})
 """Names :meth:`linkage_micp.synthesis.SynthesisResult.save` writes (also in ``1/``, ``2/``, ...)."""
@@ -150,3 +155,22 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def read_input(path: str | Path, parse: Callable[[str], T], error: type[LinkageMicpError], kind: str,
+               expected: str) -> T:
+    """``parse`` of the UTF-8 text of the input file ``path``; a file that cannot be read, is not
+    text, or does not parse raises ``error`` in one line naming the path (``kind``, e.g. ``"target
+    file"``, says what it is; ``expected`` the right kind of file, e.g. ``"a CSV file with header
+    'x,y'"``)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise error(f"cannot read {kind} {str(path)!r}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not a UTF-8 text file (byte {exc.start}); give {expected}") from None
+    try:
+        return parse(text)
+    except error as exc:
+        raise error(f"{path}: {exc}") from None

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike
 
 from .errors import OptionsError, TargetCurveError
 from .linkage import Linkage
-from .outputs import atomic_path
+from .outputs import atomic_path, read_input
 
 __all__ = [
     "MIN_ROWS",
@@ -125,18 +125,8 @@ def read_target(text: str, min_rows: int = MIN_ROWS) -> np.ndarray:
 
 def load_target(path: str | Path, min_rows: int = MIN_ROWS) -> np.ndarray:
     """Read a target CSV file (see :func:`read_target`); errors start with the path."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise TargetCurveError(f"cannot read target file {str(path)!r}: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise TargetCurveError(f"{path}: not a UTF-8 text file (byte {exc.start}); give a CSV file "
-                               "with header 'x,y'") from None
-    try:
-        return read_target(text, min_rows)
-    except TargetCurveError as exc:
-        raise TargetCurveError(f"{path}: {exc}") from None
+    return read_input(path, lambda text: read_target(text, min_rows), TargetCurveError, "target file",
+                      "a CSV file with header 'x,y'")
 
 
 def save_target(path: str | Path, points: ArrayLike) -> Path:

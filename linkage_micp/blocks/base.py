@@ -24,7 +24,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from pyomo.common.config import ConfigDict
+from pyomo.common.config import ConfigDict, ConfigValue, In, PositiveFloat, PositiveInt
 from pyomo.core.base.block import BlockData
 from pyomo.core.base.indexed_component import IndexedComponent
 from pyomo.environ import Constraint, SOSConstraint, Var, value
@@ -185,3 +185,19 @@ class LibraryBlockData(BlockData):
         if missing:
             raise OptionsError(f"{label(self)}: option(s) {', '.join(map(repr, missing))} required")
         return cfg
+
+
+def box_option(description: str) -> ConfigValue:
+    """The ``box`` option that the MICP's blocks share: B, positions in ``[-B, B]^2`` (1.5)."""
+    return ConfigValue(default=1.5, domain=PositiveFloat, description=description)
+
+
+def breakpoints_option(description: str) -> ConfigValue:
+    """The ``breakpoints`` option: S, breakpoints of a piecewise-linear square bound (9; Eq. upper)."""
+    return ConfigValue(default=9, domain=PositiveInt, description=description)
+
+
+def sos_option(description: str) -> ConfigValue:
+    """The ``sos`` option: the encoding of an SOS constraint, ``"log"`` (Vielma and Nemhauser
+    2011, binaries) or ``"native"`` (the solver's SOS)."""
+    return ConfigValue(default="log", domain=In(["log", "native"]), description=description)

@@ -19,11 +19,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from pyomo.common.config import ConfigDict, ConfigValue, PositiveFloat
+from pyomo.common.config import ConfigDict
 from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, Reference, Var
 
-from linkage_micp.blocks.base import LibraryBlockData, parse_options, set_value
+from linkage_micp.blocks.base import LibraryBlockData, box_option, parse_options, set_value
 
 if TYPE_CHECKING:
     from linkage_micp.blocks.mechanism import Start
@@ -64,8 +64,7 @@ class RodVectorsData(LibraryBlockData):
     """
 
     CONFIG = ConfigDict()
-    CONFIG.declare("box", ConfigValue(default=1.5, domain=PositiveFloat,
-                                      description="B: positions live in [-B, B]^2"))
+    CONFIG.declare("box", box_option("B: positions live in [-B, B]^2"))
 
     def build(self, *args, positions, parents, used, fixed, **options) -> None:
         self.config = cfg = parse_options(self, self.CONFIG, options)

@@ -25,11 +25,11 @@ Binaries: ``ceil(log2(S - 1))`` per rod, sample and axis with ``method="log"``, 
 
 from __future__ import annotations
 
-from pyomo.common.config import Bool, ConfigDict, ConfigValue, In, PositiveFloat, PositiveInt
+from pyomo.common.config import Bool, ConfigDict, ConfigValue, In, PositiveInt
 from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Block, Constraint, Reference, Var
 
-from linkage_micp.blocks.base import LibraryBlockData, current, parse_options, set_value
+from linkage_micp.blocks.base import LibraryBlockData, box_option, breakpoints_option, current, parse_options, set_value, sos_option
 from linkage_micp.blocks.squares import DEFAULT_TANGENTS, SquareLowerBound, SquareUpperPWL
 
 __all__ = ["Equidistance", "EquidistanceData"]
@@ -87,12 +87,9 @@ class EquidistanceData(LibraryBlockData):
     """
 
     CONFIG = ConfigDict()
-    CONFIG.declare("box", ConfigValue(default=1.5, domain=PositiveFloat,
-                                      description="B: positions in [-B, B], rod vectors in [-2B, 2B]"))
-    CONFIG.declare("breakpoints", ConfigValue(default=9, domain=PositiveInt,
-                                              description="S, breakpoints of the PWL upper bound"))
-    CONFIG.declare("sos", ConfigValue(default="log", domain=In(["log", "native"]),
-                                      description="SOS2 encoding of the PWL weights"))
+    CONFIG.declare("box", box_option("B: positions in [-B, B], rod vectors in [-2B, 2B]"))
+    CONFIG.declare("breakpoints", breakpoints_option("S, breakpoints of the PWL upper bound"))
+    CONFIG.declare("sos", sos_option("SOS2 encoding of the PWL weights"))
     CONFIG.declare("lower", ConfigValue(default="tangent", domain=In(["tangent", "conic"]),
                                         description="|D|^2 <= l as tangent cuts or a quadratic"))
     CONFIG.declare("tangents", ConfigValue(default=DEFAULT_TANGENTS, domain=PositiveInt,

@@ -26,11 +26,11 @@ Binaries: none.
 from __future__ import annotations
 
 import numpy as np
-from pyomo.common.config import ConfigDict, ConfigValue, In, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt
+from pyomo.common.config import ConfigDict, ConfigValue, In, NonNegativeFloat, NonNegativeInt, PositiveInt
 from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, Expression, NonNegativeReals, Objective, Reference, Var, minimize, value
 
-from linkage_micp.blocks.base import LibraryBlockData, current, parse_options, set_value
+from linkage_micp.blocks.base import LibraryBlockData, box_option, current, parse_options, set_value
 from linkage_micp.blocks.squares import DEFAULT_TANGENTS
 from linkage_micp.errors import OptionsError
 
@@ -89,8 +89,7 @@ class TrajectoryObjectiveData(LibraryBlockData):
                                                     "quadratic (SCIP); the spelling of Equidistance"))
     CONFIG.declare("tangents", ConfigValue(default=DEFAULT_TANGENTS, domain=PositiveInt,
                                            description="tangent cuts per error component"))
-    CONFIG.declare("box", ConfigValue(default=1.5, domain=PositiveFloat,
-                                      description="B: positions in [-B, B]^2"))
+    CONFIG.declare("box", box_option("B: positions in [-B, B]^2"))
 
     def build(self, *args, positions, used, target, **options) -> None:
         self.config = cfg = parse_options(self, self.CONFIG, options)

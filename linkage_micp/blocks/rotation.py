@@ -25,11 +25,11 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-from pyomo.common.config import Bool, ConfigDict, ConfigValue, In, NonNegativeInt, PositiveFloat, PositiveInt
+from pyomo.common.config import Bool, ConfigDict, ConfigValue, NonNegativeInt
 from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Binary, Block, Constraint, Expression, Reference, Var
 
-from linkage_micp.blocks.base import LibraryBlockData, parse_options, set_value
+from linkage_micp.blocks.base import LibraryBlockData, box_option, breakpoints_option, parse_options, set_value, sos_option
 from linkage_micp.blocks.squares import SquareUpperPWL
 
 if TYPE_CHECKING:
@@ -98,12 +98,9 @@ class CrankRotationData(LibraryBlockData):
 
     CONFIG = ConfigDict()
     CONFIG.declare("node", ConfigValue(default=0, domain=NonNegativeInt, description="the motor node"))
-    CONFIG.declare("box", ConfigValue(default=1.5, domain=PositiveFloat,
-                                      description="B: positions and crank centre in [-B, B]^2"))
-    CONFIG.declare("breakpoints", ConfigValue(default=9, domain=PositiveInt,
-                                              description="S, breakpoints of the radius square"))
-    CONFIG.declare("sos", ConfigValue(default="log", domain=In(["log", "native"]),
-                                      description="SOS2 encoding of the PWL weights"))
+    CONFIG.declare("box", box_option("B: positions and crank centre in [-B, B]^2"))
+    CONFIG.declare("breakpoints", breakpoints_option("S, breakpoints of the radius square"))
+    CONFIG.declare("sos", sos_option("SOS2 encoding of the PWL weights"))
     CONFIG.declare("all_samples", ConfigValue(default=False, domain=Bool,
                                               description="bound the radius square at every sample"))
     CONFIG.declare("rotation", ConfigValue(default=True, domain=Bool,

@@ -21,11 +21,11 @@ with symmetry breaking (node ``1`` is fixed and used).
 
 from __future__ import annotations
 
-from pyomo.common.config import Bool, ConfigDict, ConfigValue, PositiveFloat, PositiveInt
+from pyomo.common.config import Bool, ConfigDict, ConfigValue, PositiveInt
 from pyomo.core.base.block import declare_custom_block
 from pyomo.environ import Constraint, Reference
 
-from linkage_micp.blocks.base import LibraryBlockData, parse_options
+from linkage_micp.blocks.base import LibraryBlockData, box_option, parse_options
 from linkage_micp.blocks.mechanism import Mechanism
 from linkage_micp.errors import OptionsError
 
@@ -88,8 +88,7 @@ class NodeStateData(LibraryBlockData):
     CONFIG.declare("nodes", ConfigValue(default=None, description="K, the number of nodes (without mechanism)"))
     CONFIG.declare("samples", ConfigValue(default=None, domain=PositiveInt,
                                           description="T, the number of samples (without mechanism)"))
-    CONFIG.declare("box", ConfigValue(default=1.5, domain=PositiveFloat,
-                                      description="B: positions live in [-B, B]^2 (without mechanism)"))
+    CONFIG.declare("box", box_option("B: positions live in [-B, B]^2 (without mechanism)"))
     CONFIG.declare("symmetry_breaking", ConfigValue(default=True, domain=Bool,
                                                     description="node 1 fixed, fixed nodes first, unused last"))
 
