@@ -1,6 +1,8 @@
 """The incumbent engine's entry point: :func:`find_incumbents` fits every enumerated topology in
 rounds of successive halving (:mod:`~linkage_micp.incumbent.halving`) under a work budget and
-ranks their best linkages, exactly re-simulated, as :class:`Candidate` s.
+ranks their best linkages, exactly re-simulated, as :class:`Candidate` s. Under free timing
+(``docs/timing.md``) a candidate's error is the ordered matched error that verification reports
+(:func:`~linkage_micp.timing.match_timing`), so the engine and verification rank alike.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from ..errors import LinkageMicpError, OptionsError
 from ..kinematics import TrajectoryError, trajectory_error
 from ..linkage import Linkage
 from ..target import check_target
+from ..timing import MatchedTiming, check_timing, match_timing
 from ..topology import Topology
 from .fit import Fit, fit_topology
 from .halving import successive_halving
@@ -38,10 +41,13 @@ class Candidate:
     """A topology's best linkage, exactly re-simulated against the target.
 
     ``sum_sq``, ``rms_rel``, ``assembles`` and ``min_sin_angle`` are those of
-    :func:`~linkage_micp.kinematics.trajectory_error` (dense full cycle); ``time`` is the wall
+    :func:`~linkage_micp.kinematics.trajectory_error` (dense full cycle), or under free timing of
+    :func:`~linkage_micp.timing.match_timing` (at the matched angles ``angles`` ``(T,)``, None
+    under timed timing); ``time`` is the wall
     time in seconds from the start of :func:`find_incumbents` to when this linkage was found;
     ``refined`` says whether it came out of the ``refine`` hook; ``error`` is the full
-    :class:`~linkage_micp.kinematics.TrajectoryError`; ``required_sin`` the ``|sin|`` the search
+    :class:`~linkage_micp.kinematics.TrajectoryError` (or :class:`~linkage_micp.timing.MatchedTiming`);
+    ``required_sin`` the ``|sin|`` the search
     asked for (:func:`find_incumbents`).
     """
 
@@ -53,8 +59,9 @@ class Candidate:
     min_sin_angle: float
     time: float
     refined: bool = False
-    error: TrajectoryError | None = field(default=None, compare=False, repr=False)
+    error: TrajectoryError | MatchedTiming | None = field(default=None, compare=False, repr=False)
     required_sin: float = field(default=0.0, compare=False, repr=False)
+    angles: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     @property
     def rank_key(self) -> tuple[bool, float, int]:
@@ -63,40 +70,55 @@ class Candidate:
         return (not (self.assembles and self.min_sin_angle >= self.required_sin), self.sum_sq, self.topology.size)
 
 
-def _candidate(linkage: Linkage, topology: Topology, target: np.ndarray, started: float, refined: bool,
-               required_sin: float) -> Candidate:
-    """``linkage`` exactly re-simulated against ``target`` (dense full cycle)."""
-    error = trajectory_error(linkage, target)
-    return Candidate(linkage, topology, error.sum_sq, error.rms_rel, error.assembles, error.min_sin_angle,
-                     time.perf_counter() - started, refined, error, required_sin)
+@dataclass(frozen=True)
+class _Scoring:
+    """How candidates are scored: ``target``, ``timing`` and ``closed`` (free timing), the start
+    time of the search and the ``required_sin`` of :func:`find_incumbents`."""
+
+    target: np.ndarray
+    timing: str
+    closed: bool
+    started: float
+    required_sin: float
+
+    def candidate(self, linkage: Linkage, topology: Topology, refined: bool,
+                  matched: MatchedTiming | None = None) -> Candidate:
+        """``linkage`` exactly re-simulated against the target (dense full cycle): at the timed
+        angles, or at its matched angles under free timing (``matched`` when already known)."""
+        if self.timing == "timed":
+            error: TrajectoryError | MatchedTiming = trajectory_error(linkage, self.target)
+            angles = None
+        else:
+            error = matched or match_timing(linkage, self.target, closed=self.closed)
+            angles = error.angles
+        return Candidate(linkage, topology, error.sum_sq, error.rms_rel, error.assembles, error.min_sin_angle,
+                         time.perf_counter() - self.started, refined, error, self.required_sin, angles)
 
 
 def _best_candidate(
     fits: list[Fit],
-    target: np.ndarray,
-    started: float,
+    scoring: _Scoring,
     evaluate: int,
     refine: Callable[[Linkage, np.ndarray], object] | None,
     refine_top: int,
     leader: Candidate | None,
-    required_sin: float,
 ) -> Candidate | None:
     """The best of the ``evaluate`` best fits re-simulated exactly and of the ``refine`` hook's
     results on the ``refine_top`` best of those, which are refined only when the best of them
     beats ``leader`` (the best candidate so far over all topologies, or None): refinement costs
     more than a fit, and spent on every topology it would starve the search. A refinement that
     fails or raises a library error is skipped."""
-    ranked = sorted((_candidate(f.linkage, f.topology, target, started, False, required_sin) for f in fits[:evaluate]),
+    ranked = sorted((scoring.candidate(f.linkage, f.topology, False, f.matched) for f in fits[:evaluate]),
                     key=lambda c: c.rank_key)
     out = list(ranked)
     if refine is not None and ranked and (leader is None or ranked[0].rank_key < leader.rank_key):
         for c in ranked[:refine_top]:
             try:
-                result = refine(c.linkage, target)
+                result = refine(c.linkage, scoring.target)
             except LinkageMicpError:
                 continue
             if getattr(result, "success", True):
-                out.append(_candidate(result.linkage, c.topology, target, started, True, required_sin))
+                out.append(scoring.candidate(result.linkage, c.topology, True))
     return min(out, key=lambda c: c.rank_key, default=None)
 
 
@@ -118,6 +140,8 @@ def find_incumbents(
     admit: Callable[[Topology], bool] | None = None,
     exact_needed: int = 1,
     required_sin: float = 0.0,
+    timing: str = "timed",
+    closed: bool = True,
     **fit_options: object,
 ) -> list[Candidate]:
     """Good linkages for ``target_unit`` over every topology of 3 to ``max_nodes`` nodes.
@@ -138,6 +162,10 @@ def find_incumbents(
     topologies to fit (e.g. :func:`linkage_micp.constraints.admits` of design constraints).
     ``required_sin``: candidates whose dense-cycle ``|sin|`` falls below it (the minimum
     transmission angle verification will ask) rank after those that meet it.
+    ``timing="free"`` (``docs/timing.md``): the rows are ordered points, the fits choose their
+    crank angles (:func:`fit_topology`, ``timing`` and ``closed`` passed on), and candidates are
+    scored at their matched angles (:func:`~linkage_micp.timing.match_timing`), as verification
+    scores them; the ``refine`` hook should then refine under free timing too.
 
     The budget is counted in work: a fit starts only while fewer than ``work`` starts
     (``n_starts`` times the crank directions, summed over the fits so far) have been fitted, and
@@ -150,6 +178,7 @@ def find_incumbents(
     :class:`Candidate` per topology fitted — its best linkage over all rounds — assembling ones
     first, then by ``sum_sq``, then by size; none at once when no topology is admitted.
     """
+    check_timing(timing)
     target = check_target(target_unit)
     if not time_budget > 0 or (rounds is not None and rounds < 1) \
             or min(n_starts, keep, max_starts, evaluate, exact_needed, work) < 1 or refine_top < 0:
@@ -158,7 +187,7 @@ def find_incumbents(
             f"exact_needed and work >= 1 and refine_top >= 0, got {time_budget!r}, {rounds!r}, {n_starts!r}, "
             f"{keep!r}, {max_starts!r}, {evaluate!r}, {exact_needed!r}, {work!r}, {refine_top!r}"
         )
-    started = time.perf_counter()
+    scoring = _Scoring(target, timing, closed, time.perf_counter(), required_sin)
     topologies = [t for t in topologies_up_to(max_nodes) if admit is None or admit(t)]
     directions = len(fit_options.get("directions", (1, -1)))
     best: dict[int, Candidate] = {}
@@ -166,13 +195,14 @@ def find_incumbents(
 
     def fit(index: int, round_: int, starts: int) -> bool:
         nonlocal spent
-        if spent >= work or time.perf_counter() - started > time_budget:
+        if spent >= work or time.perf_counter() - scoring.started > time_budget:
             return False
         rng = np.random.default_rng([seed, round_, index])
-        fits = fit_topology(topologies[index], target, n_starts=starts, rng=rng, **fit_options)
+        fits = fit_topology(topologies[index], target, n_starts=starts, rng=rng, timing=timing, closed=closed,
+                            **fit_options)
         spent += starts * directions
         leader = min(best.values(), key=lambda c: c.rank_key, default=None)
-        found = _best_candidate(fits, target, started, evaluate, refine, refine_top, leader, required_sin)
+        found = _best_candidate(fits, scoring, evaluate, refine, refine_top, leader)
         if found is not None and (index not in best or found.rank_key < best[index].rank_key):
             best[index] = found
         return sum(not c.rank_key[0] and c.rms_rel <= tolerance for c in best.values()) < exact_needed

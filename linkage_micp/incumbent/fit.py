@@ -2,12 +2,18 @@
 (:class:`FitSetup`), the multi-start schedule of screening, racing and fitting to convergence,
 and :func:`fit_topology`, which returns the fits as linkages (module docstring of
 :mod:`linkage_micp.incumbent`).
+
+Under free timing (``docs/timing.md``) the sample angles are variables of the fit
+(:mod:`~linkage_micp.incumbent.angles`), started uniform in the target's arc length, and the
+best fits are then settled by alternation, as refinement's first stage does: their angles
+re-matched by :func:`~linkage_micp.timing.match_timing` (dense, ordered), refitted from there,
+the better kept, for at most ``settle_rounds`` rounds (:func:`_settle`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -16,8 +22,10 @@ from numpy.typing import ArrayLike
 from ..errors import LinkageFormatError, OptionsError
 from ..kinematics import crank_angles
 from ..linkage import FIXED, Linkage
-from ..target import Normalization, check_target
+from ..target import Normalization, check_target, resample_arc_length
+from ..timing import MatchedTiming, check_timing, match_timing
 from ..topology import Topology
+from .angles import arc_length_angles, logits
 from .least_squares import levenberg_marquardt
 from .problem import Penalty, Problem, forward, residuals
 from .starts import aligned_starts, orientations
@@ -25,7 +33,16 @@ from .starts import aligned_starts, orientations
 if TYPE_CHECKING:
     from ..constraints import DesignConstraint
 
-__all__ = ["Fit", "FitSetup", "fit_topology"]
+__all__ = ["Fit", "FitSetup", "fit_topology", "SETTLE", "SETTLE_ROUNDS"]
+
+SETTLE = 4
+"""Fits settled under free timing (:func:`fit_topology`'s ``settle``): the best by their own
+residual; the incumbent engine re-simulates as many (:func:`~linkage_micp.incumbent.find_incumbents`'s
+``evaluate``)."""
+
+SETTLE_ROUNDS = 2
+"""Rounds of re-matching and refitting per settled fit (``settle_rounds``): each costs one
+:func:`~linkage_micp.timing.match_timing` and one fit to convergence per fit that improved."""
 
 _FIT_ELEMENTS = 2**20
 """Jacobian entries per node (starts times grid angles times parameters) evaluated at once
@@ -36,9 +53,12 @@ _FIT_ELEMENTS = 2**20
 class Fit:
     """One least-squares fit of a topology's geometry (in the target's units).
 
-    ``sum_sq``: the end effector's squared error summed over the ``T`` samples, as fitted;
-    ``penalty``: the squared singularity and box penalties left at the fit;
-    ``cost = sum_sq + penalty``.
+    ``sum_sq``: the end effector's squared error summed over the ``T`` samples, as fitted
+    (timed), or at the matched angles (free timing: ``matched.sum_sq``, the error verification
+    reports); ``penalty``: the squared singularity, design-constraint and box penalties left at
+    the fit; ``cost = sum_sq + penalty``. Under free timing ``angles`` ``(T,)`` are the matched
+    crank angles and ``matched`` the :func:`~linkage_micp.timing.match_timing` record (None
+    under timed timing).
     """
 
     linkage: Linkage
@@ -46,6 +66,8 @@ class Fit:
     direction: int
     sum_sq: float
     penalty: float
+    angles: np.ndarray | None = field(default=None, compare=False)
+    matched: MatchedTiming | None = field(default=None, compare=False, repr=False)
 
     @property
     def cost(self) -> float:
@@ -149,7 +171,7 @@ def _penalized(problem: Problem, starts: _Starts, max_iterations: int) -> tuple[
     solutions: the path to them often crosses near-singular poses.) Returns all points and their
     residuals."""
     r = _evaluate(problem, starts)
-    rows = np.flatnonzero(np.any(r[:, 2 * len(problem.target):-starts.x.shape[1]] > 0.0, axis=1))
+    rows = np.flatnonzero(np.any(r[:, 2 * len(problem.target):-problem.geometry] > 0.0, axis=1))
     x = starts.x
     if rows.size:
         x, r = x.copy(), r.copy()
@@ -175,6 +197,10 @@ def fit_topology(
     constraints: Sequence[DesignConstraint] = (),
     normalization: Normalization | None = None,
     penalty_weight: float = 10.0,
+    timing: str = "timed",
+    closed: bool = True,
+    settle: int = SETTLE,
+    settle_rounds: int = SETTLE_ROUNDS,
 ) -> list[Fit]:
     """Multi-start least-squares fits of ``topology``'s geometry to ``target`` (module docstring).
 
@@ -199,16 +225,28 @@ def fit_topology(
     ``build_fit`` (:class:`FitSetup`): pinned points are fixed parameters of every start and
     fit, penalties join the least squares from the start, times ``penalty_weight``.
 
+    ``timing="free"`` (``docs/timing.md``): the rows of ``target`` are ordered points and the
+    sample angles are variables of the fit, monotone by construction
+    (:mod:`~linkage_micp.incumbent.angles`). The starts are aligned onto the target resampled
+    uniformly in arc length (:func:`~linkage_micp.target.resample_arc_length`), with the sample
+    angles uniform in arc length
+    (:func:`~linkage_micp.incumbent.angles.arc_length_angles`). The ``settle`` best fits (by
+    their own residual) are matched (:func:`~linkage_micp.timing.match_timing`, ``closed``),
+    then settled by up to ``settle_rounds`` rounds of refitting from the matched angles
+    (:func:`_settle`), and only they are returned, ranked by their matched error.
+
     Returns the fits that assemble on the grid with a non-zero crank radius and rod lengths,
     best (smallest ``cost``) first; the linkages are in the target's units with the topology's
     node order (ids ``n1``, ``n2``, ...); none when the pins cannot be met (more pinned pivots
     than fixed nodes).
     """
+    check_timing(timing)
     target = check_target(target)
-    if min(n_starts, race, screen, substeps) < 1 or min(max_iterations, race_iterations) < 0:
+    if min(n_starts, race, screen, substeps, settle) < 1 or min(max_iterations, race_iterations, settle_rounds) < 0:
         raise OptionsError(
-            "fit_topology: n_starts, race, screen, substeps must be >= 1 and max_iterations, race_iterations "
-            f">= 0, got {n_starts}, {race}, {screen}, {substeps}, {max_iterations}, {race_iterations}"
+            "fit_topology: n_starts, race, screen, substeps, settle must be >= 1 and max_iterations, "
+            f"race_iterations, settle_rounds >= 0, got {n_starts}, {race}, {screen}, {substeps}, {settle}, "
+            f"{max_iterations}, {race_iterations}, {settle_rounds}"
         )
     if not directions or any(d not in (1, -1) for d in directions):
         raise OptionsError(f"fit_topology: directions must be a non-empty list of 1 and -1, got {directions!r}")
@@ -217,10 +255,8 @@ def fit_topology(
     if len(setup.pivots) > topology.kinds.count(FIXED):
         return []
     problem = Problem(topology, target, crank_angles(len(target) * substeps), substeps, min_sin, 0.0, box,
-                       tuple(setup.penalties), penalty_weight)
-    x, direction, frozen = aligned_starts(topology, target, screen * race * n_starts * len(directions),
-                                           directions, rng, setup, min_sin)
-    starts = _Starts(x, direction, orientations(topology, x), frozen)
+                       tuple(setup.penalties), penalty_weight, timing)
+    starts = _initial(problem, screen * race * n_starts * len(directions), directions, rng, setup)
     cost = np.sum(_evaluate(problem, starts) ** 2, axis=1)
     best = np.argsort(np.where(np.isfinite(cost), cost, np.inf))[: race * n_starts * len(directions)]
     starts = starts.take(best[np.isfinite(cost[best])])
@@ -229,23 +265,107 @@ def fit_topology(
     x, r = _fit(problem, starts, race_iterations)
     keep = np.argsort(np.sum(r * r, axis=1))[: n_starts * len(directions)]
     starts = starts.take(keep, x[keep])
+    x, r = _converge(problem, starts, max_iterations, sin_weight)
+    count = 2 * len(target)
+    total = np.sum(r[:, :count] ** 2, axis=1) + np.sum(r[:, count:] ** 2, axis=1)
+    order = [s for s in np.argsort(total) if np.isfinite(total[s])]
+    if timing == "free":
+        rows = np.asarray(order[:settle], dtype=int)
+        return _settle(problem, starts.take(rows, x[rows]), r[rows], closed, settle_rounds, max_iterations,
+                       sin_weight)
+    return [f for f in (_fit_of(problem, starts, x, r, s) for s in order) if f is not None]
+
+
+def _initial(problem: Problem, count: int, directions: Sequence[int], rng: np.random.Generator,
+             setup: FitSetup) -> _Starts:
+    """``count`` aligned starts (:func:`~linkage_micp.incumbent.starts.aligned_starts`). Under
+    free timing they are aligned onto the target resampled uniformly in arc length (a closed
+    curve), and their gap logits are those of the angles uniform in arc length (the last logit
+    frozen, :mod:`~linkage_micp.incumbent.angles`)."""
+    topology, target = problem.topology, problem.target
+    reference = target if problem.timing == "timed" else resample_arc_length(target, len(target), closed=True)
+    x, direction, frozen = aligned_starts(topology, reference, count, directions, rng, setup, problem.min_sin)
+    if problem.timing == "free":
+        z = np.broadcast_to(logits(arc_length_angles(target)[None]), (len(x), len(target)))
+        x = np.concatenate([x, z], axis=1)
+        frozen = np.concatenate([frozen, np.arange(len(target))[None, :].repeat(len(x), 0) == len(target) - 1],
+                                axis=1)
+    return _Starts(x, direction, orientations(topology, x[:, :problem.geometry]), frozen)
+
+
+def _converge(problem: Problem, starts: _Starts, max_iterations: int, sin_weight: float
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """``starts`` fitted to convergence, then the second phase with the singularity penalty
+    (:func:`_penalized`, ``max_iterations // 4`` steps) when ``sin_weight > 0``."""
     x, r = _fit(problem, starts, max_iterations)
     if sin_weight > 0:
         x, r = _penalized(replace(problem, sin_weight=sin_weight), starts.take(np.arange(len(x)), x),
                           max_iterations // 4)
-    sum_sq = np.sum(r[:, : 2 * len(target)] ** 2, axis=1)
-    penalty = np.sum(r[:, 2 * len(target):] ** 2, axis=1)
-    fits = []
-    for s in np.argsort(sum_sq + penalty):
-        if not np.isfinite(sum_sq[s] + penalty[s]):
-            continue
-        direction = starts.direction[s : s + 1]
-        paths, *_ = forward(problem, x[s : s + 1], direction, starts.orientation[s : s + 1], problem.angles, False)
-        pose = np.stack([p[0, 0] for p in paths])
-        try:
-            linkage = Linkage.from_pose(x[s, :2], int(direction[0]), pose, topology.kinds, topology.parents,
-                                        end_effector=topology.end_effector)
-        except LinkageFormatError:   # a collapsed crank or rod (length 0) is no linkage
-            continue
-        fits.append(Fit(linkage, topology, int(direction[0]), float(sum_sq[s]), float(penalty[s])))
-    return fits
+    return x, r
+
+
+def _fit_of(problem: Problem, starts: _Starts, x: np.ndarray, r: np.ndarray, s: int) -> Fit | None:
+    """Start ``s`` at the point ``x[s]`` with residuals ``r[s]`` as a :class:`Fit` (error as
+    fitted), None when it does not assemble on the grid or a crank or rod collapsed."""
+    count = 2 * len(problem.target)
+    sum_sq, penalty = float(np.sum(r[s, :count] ** 2)), float(np.sum(r[s, count:] ** 2))
+    if not np.isfinite(sum_sq + penalty):
+        return None
+    direction = starts.direction[s : s + 1]
+    paths, *_ = forward(problem, x[s : s + 1], direction, starts.orientation[s : s + 1], np.zeros(1), False)
+    pose = np.stack([p[0, 0] for p in paths])
+    try:
+        linkage = Linkage.from_pose(x[s, :2], int(direction[0]), pose, problem.topology.kinds,
+                                    problem.topology.parents, end_effector=problem.topology.end_effector)
+    except LinkageFormatError:   # a collapsed crank or rod (length 0) is no linkage
+        return None
+    return Fit(linkage, problem.topology, int(direction[0]), sum_sq, penalty)
+
+
+def _matched(fit: Fit | None, target: np.ndarray, closed: bool) -> Fit | None:
+    """``fit`` with its error at the matched angles (:func:`~linkage_micp.timing.match_timing`),
+    None when there is no fit or no ordered assignment assembles."""
+    if fit is None:
+        return None
+    matched = match_timing(fit.linkage, target, closed=closed)
+    if not np.isfinite(matched.sum_sq):
+        return None
+    return replace(fit, sum_sq=matched.sum_sq, angles=matched.angles, matched=matched)
+
+
+def _reposed(problem: Problem, starts: _Starts, angles: np.ndarray) -> _Starts:
+    """``starts`` moved to new sample angles ``angles`` ``(B, T)`` (ordered, within one turn):
+    the pose becomes the one at ``angles[:, 0]`` (the new crank angle 0), the gap logits those of
+    ``angles - angles[:, :1]`` (:func:`~linkage_micp.incumbent.angles.logits`)."""
+    x = starts.x
+    paths, *_ = forward(problem, x, starts.direction, starts.orientation, angles[:, :1], False)
+    pose = np.concatenate([p[:, 0] for p in paths], axis=1)
+    return _Starts(np.concatenate([x[:, :2], pose, logits(angles)], axis=1), starts.direction,
+                   starts.orientation, starts.frozen)
+
+
+def _settle(problem: Problem, starts: _Starts, r: np.ndarray, closed: bool, rounds: int, max_iterations: int,
+            sin_weight: float) -> list[Fit]:
+    """Free timing's alternation on fitted ``starts`` (at their points, residuals ``r``): each is
+    matched (:func:`_matched`); then, for up to ``rounds`` rounds, the fits that improved in the
+    last round (all, in the first) are refitted from their matched angles (:func:`_reposed`,
+    :func:`_converge`), and a refit replaces its fit when its matched error plus penalty is
+    smaller. A block-coordinate descent, as refinement's ``_settle_angles``: the matched angles
+    are the best for the geometry, the fit the best geometry (and angles) from them. Returns the
+    fits, smallest ``cost`` first."""
+    fits = [_matched(_fit_of(problem, starts, starts.x, r, s), problem.target, closed) for s in range(len(starts))]
+    rows = np.asarray([s for s, f in enumerate(fits) if f is not None], dtype=int)
+    for _ in range(rounds):
+        if rows.size == 0:
+            break
+        moved = _reposed(problem, starts.take(rows), np.stack([fits[s].angles for s in rows]))
+        x, r = _converge(problem, moved, max_iterations, sin_weight)
+        improved = []
+        for j, s in enumerate(rows):
+            refit = _matched(_fit_of(problem, moved, x, r, j), problem.target, closed)
+            if refit is not None and refit.cost < fits[s].cost:
+                fits[s] = refit
+                starts.x[s] = x[j]
+                improved.append(s)
+        rows = np.asarray(improved, dtype=int)
+    return sorted((f for f in fits if f is not None), key=lambda f: f.cost)

@@ -6,7 +6,10 @@ Parameters ``x`` ``(B, P)``, ``P = 2 + 2K``: the crank centre ``c``, then every 
 crank angle 0 (the motor node's fixes the crank radius and phase, the rod lengths follow from
 the pose). The crank angles at which the linkage is evaluated are an explicit argument of
 :func:`forward` and :func:`residuals` (the problem's fitting grid by default), so that a caller
-may give each start its own angles. Every formula (crank pin, dyad, transmission sine, their
+may give each start its own angles. Under free timing (``Problem.timing == "free"``) ``x`` has
+``T`` more columns, the gap logits of the sample angles (:mod:`~linkage_micp.incumbent.angles`):
+the grid angles follow from them, and their derivatives propagate through the crank pin and the
+dyads like any other parameter's. Every formula (crank pin, dyad, transmission sine, their
 derivatives) is :mod:`linkage_micp.kinematics.core`'s.
 """
 
@@ -20,6 +23,7 @@ import numpy as np
 from ..kinematics import crank_pin, dyad, dyad_derivative, rod, transmission_sine_derivative
 from ..linkage import FIXED, MOTOR, MOVABLE
 from ..topology import Topology
+from .angles import grid_angles
 
 __all__ = ["Penalty", "FitView", "Problem", "rod_length", "forward", "view", "residuals"]
 
@@ -69,6 +73,26 @@ class Problem:
     box: float
     penalties: tuple[Penalty, ...] = ()
     penalty_weight: float = 0.0
+    timing: str = "timed"       # "free": the sample angles are the gap logits after the geometry
+
+    @property
+    def geometry(self) -> int:
+        """Number of geometry parameters ``2 + 2K`` (the crank centre and the pose at angle 0),
+        the first columns of ``x``; the gap logits follow under free timing."""
+        return 2 + 2 * self.topology.size
+
+    def grid(self, x: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """The fitting grid's crank angles of the parameters ``x``: ``angles`` (timed), else
+        ``(B, G)`` from the gap logits (:func:`~linkage_micp.incumbent.angles.grid_angles`) and,
+        with ``jacobian``, their derivatives ``(B, G, P)`` (None under timed timing)."""
+        if self.timing == "timed":
+            return self.angles, None
+        angles, d_logits = grid_angles(x[:, self.geometry:], self.substeps, jacobian)
+        if d_logits is None:
+            return angles, None
+        d = np.zeros((*angles.shape, x.shape[1]))
+        d[..., self.geometry:] = d_logits
+        return angles, d
 
 
 def rod_length(x: np.ndarray, i: int, j: int, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
@@ -84,10 +108,12 @@ def rod_length(x: np.ndarray, i: int, j: int, jacobian: bool) -> tuple[np.ndarra
     return length, d
 
 
-def _motor(x: np.ndarray, i: int, theta: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+def _motor(x: np.ndarray, i: int, theta: np.ndarray, jacobian: bool, d_theta: np.ndarray | None = None
+           ) -> tuple[np.ndarray, np.ndarray | None]:
     """The motor node ``i`` turned by ``theta`` ``(B, G)`` about the crank centre (Eq. rotation)
     and its derivative ``(B, G, 2, P)``: the rotation with respect to the node's pose, ``I - R``
-    with respect to the centre."""
+    with respect to the centre, and, when ``theta`` depends on the parameters (``d_theta``
+    ``(B, G, P)``), ``dR/dtheta arm = perp(N_m - c)`` times ``d_theta``."""
     col = 2 + 2 * i
     centre = x[:, None, 0:2]
     path, rotation = crank_pin(centre, x[:, None, col:col + 2] - centre, theta)
@@ -98,6 +124,9 @@ def _motor(x: np.ndarray, i: int, theta: np.ndarray, jacobian: bool) -> tuple[np
         for j in range(2):
             d[:, :, k, col + j] = rotation[k][j]
             d[:, :, k, j] = (k == j) - rotation[k][j]
+    if d_theta is not None:
+        arm = path - centre
+        d += np.stack([-arm[..., 1], arm[..., 0]], axis=-1)[..., None] * d_theta[:, :, None, :]
     return path, d
 
 
@@ -113,13 +142,14 @@ def _fixed(x: np.ndarray, i: int, shape: tuple[int, ...], jacobian: bool) -> tup
 
 
 def forward(problem: Problem, x: np.ndarray, direction: np.ndarray, orientation: np.ndarray,
-            angles: np.ndarray, jacobian: bool
+            angles: np.ndarray, jacobian: bool, d_angles: np.ndarray | None = None
             ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
     """Forward kinematics and (with ``jacobian``) its derivatives, for ``B`` parameter vectors.
 
     ``x`` ``(B, 2 + 2K)`` is the crank centre, then the pose at angle 0; ``direction`` ``(B,)``
     the crank directions; ``orientation`` ``(B, K)`` the movable nodes' orientations; ``angles``
-    the ``G`` crank angles ``(G,)`` (or ``(B, G)``, one row per start) at which to evaluate.
+    the ``G`` crank angles ``(G,)`` (or ``(B, G)``, one row per start) at which to evaluate, and
+    ``d_angles`` ``(B, G, P)`` their derivatives when they depend on ``x`` (free timing).
     Returns the node paths ``(B, G, 2)``, the dyad sines ``(B, G)``, and their derivatives
     ``(B, G, 2, P)`` and ``(B, G, P)`` with respect to ``x`` (empty lists without ``jacobian``;
     the sines' only when ``problem.sin_weight``). The motor node turns about the centre,
@@ -129,13 +159,14 @@ def forward(problem: Problem, x: np.ndarray, direction: np.ndarray, orientation:
     """
     topology = problem.topology
     theta = np.broadcast_to(direction[:, None] * angles, (len(x), np.shape(angles)[-1]))
+    d_theta = None if d_angles is None or not jacobian else direction[:, None, None] * d_angles
     paths: list[np.ndarray] = []
     sines: list[np.ndarray] = []
     d_paths: list[np.ndarray] = []
     d_sines: list[np.ndarray] = []
     for i, kind in enumerate(topology.kinds):
         if kind == MOTOR:
-            path, d = _motor(x, i, theta, jacobian)
+            path, d = _motor(x, i, theta, jacobian, d_theta)
         elif kind == FIXED:
             path, d = _fixed(x, i, paths[0].shape, jacobian)
         else:
@@ -179,12 +210,13 @@ def residuals(problem: Problem, x: np.ndarray, direction: np.ndarray, orientatio
     """Residual vectors ``(B, m)`` — end-effector errors at the samples, then the design
     constraints' penalties (times ``penalty_weight``), then (when
     ``sin_weight`` is not 0) the singularity penalties on the fitting grid, then the box
-    penalties ``max(0, |x_j| - box)`` of the parameters — and, with
+    penalties ``max(0, |x_j| - box)`` of the geometry parameters — and, with
     ``jacobian``, their derivatives ``(B, m, P)``. ``angles``: the fitting grid's crank angles
-    (``(G,)`` or ``(B, G)``, every ``substeps``-th a sample; default ``problem.angles``). NaN rows
-    do not assemble (floating-point warnings are silenced: NaN marks them)."""
-    angles = problem.angles if angles is None else angles
-    paths, sines, d_paths, d_sines = forward(problem, x, direction, orientation, angles, jacobian)
+    (``(G,)`` or ``(B, G)``, every ``substeps``-th a sample; default :meth:`Problem.grid`: the
+    problem's grid, or under free timing the angles of ``x``'s gap logits, differentiated). NaN
+    rows do not assemble (floating-point warnings are silenced: NaN marks them)."""
+    angles, d_angles = problem.grid(x, jacobian) if angles is None else (angles, None)
+    paths, sines, d_paths, d_sines = forward(problem, x, direction, orientation, angles, jacobian, d_angles)
     ee, step = problem.topology.end_effector, problem.substeps
     parts = [(paths[ee][:, ::step] - problem.target).reshape(len(x), -1)]
     d_parts = [d_paths[ee][:, ::step].reshape(len(x), -1, x.shape[1])] if jacobian else []
@@ -197,12 +229,14 @@ def residuals(problem: Problem, x: np.ndarray, direction: np.ndarray, orientatio
                 d_parts.append(problem.penalty_weight * d_value)
     if problem.sin_weight:
         parts += [problem.sin_weight * np.maximum(0.0, problem.min_sin - np.abs(s)) for s in sines]
-    parts.append(np.maximum(0.0, np.abs(x) - problem.box))
+    geometry = x[:, :problem.geometry]
+    parts.append(np.maximum(0.0, np.abs(geometry) - problem.box))
     r = np.concatenate(parts, axis=1)
     if not jacobian:
         return r, None
     if problem.sin_weight:
         d_parts += [np.where((np.abs(s) < problem.min_sin)[..., None], -problem.sin_weight * np.sign(s)[..., None] * ds,
                              0.0) for s, ds in zip(sines, d_sines)]
-    d_parts.append(np.where(np.abs(x) > problem.box, np.sign(x), 0.0)[:, :, None] * np.eye(x.shape[1]))
+    d_parts.append(np.where(np.abs(geometry) > problem.box, np.sign(geometry), 0.0)[:, :, None]
+                   * np.eye(problem.geometry, x.shape[1]))
     return r, np.concatenate(d_parts, axis=1)
