@@ -7,13 +7,17 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from linkage_micp.constraints import FixedCentre
 from linkage_micp.errors import OptionsError, SolverError
 from linkage_micp.incumbent import find_incumbents, fit_topology
-from linkage_micp.incumbent.starts import aligned_starts
-from linkage_micp.kinematics import simulate, trajectory_error
+from linkage_micp.incumbent.angles import arc_length_angles, grid_angles, logits
+from linkage_micp.incumbent.problem import Problem, residuals
+from linkage_micp.incumbent.starts import aligned_starts, orientations
+from linkage_micp.kinematics import crank_angles, simulate, trajectory_error
 from linkage_micp.linkage import Linkage
-from linkage_micp.references import four_bar
+from linkage_micp.references import four_bar, random_linkage
 from linkage_micp.target import normalize
+from linkage_micp.timing import match_timing
 from linkage_micp.topology import Topology, canonical_form
 
 T = 12
@@ -389,3 +393,112 @@ def replace_required(candidate):
     from dataclasses import replace
 
     return replace(candidate, required_sin=0.0)
+
+
+# ------------------------------------------------------------------------------ free timing
+
+
+def test_timed_search_is_unchanged_by_free_timing():
+    """The numbers of a seeded timed search as they were before free timing existed."""
+    target, _ = unit_target(five_node())
+    found = find_incumbents(target, 4, seed=1, rounds=1)
+    assert found[0].sum_sq == pytest.approx(3.855211194370196e-06, rel=1e-9)
+    assert found[0].rms_rel == pytest.approx(0.0005668047278656466, rel=1e-9)
+    assert all(c.angles is None for c in found)
+
+
+def test_bad_timing_raises_before_any_search():
+    target, _ = unit_target(four_bar())
+    topology = canonical_form(Topology.of(four_bar()))
+    with pytest.raises(OptionsError, match="timing"):
+        fit_topology(topology, target, timing="untimed")
+    with pytest.raises(OptionsError, match="timing"):
+        find_incumbents(target, 4, timing="loose", refine=lambda l, p: pytest.fail("searched"))
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_grid_angles_are_ordered_within_a_turn(substeps):
+    z = np.random.default_rng(0).normal(scale=3.0, size=(5, 7))
+    z[:, -1] = 0.0
+    theta, _ = grid_angles(z, substeps, False)
+    assert theta.shape == (5, 7 * substeps) and np.all(theta[:, 0] == 0.0)
+    assert np.all(np.diff(theta, axis=1) > 0.0) and np.all(theta[:, -1] < 2 * math.pi)
+    samples = theta[:, ::substeps]
+    assert np.allclose(grid_angles(logits(samples), substeps, False)[0], theta, atol=1e-12)
+
+
+def test_arc_length_angles_follow_the_drawing():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [3.0, 1.0]])   # perimeter 3 + 1 + sqrt(10)
+    perimeter = 4.0 + math.sqrt(10.0)
+    assert np.allclose(arc_length_angles(square), 2 * math.pi * np.array([0.0, 1.0, 3.0, 4.0]) / perimeter)
+
+
+def free_problem(linkage: Linkage, substeps: int, sin_weight: float) -> tuple[Problem, np.ndarray, np.ndarray,
+                                                                              np.ndarray]:
+    """A free-timing problem on ``linkage``'s curve at uneven angles and three aligned starts
+    with random gap logits: the problem, the points, directions and orientations."""
+    rng = np.random.default_rng(11)
+    target, _ = normalize(simulate(linkage, np.sort(rng.uniform(0, 2 * math.pi, T))).end_effector_path)
+    topology = canonical_form(Topology.of(linkage))
+    problem = Problem(topology, target, crank_angles(T * substeps), substeps, 0.9, sin_weight, 0.5, (), 0.0, "free")
+    x, direction, _ = aligned_starts(topology, target, 8, (1, -1), rng)
+    x = x[np.isfinite(x).all(axis=1)][:3]
+    z = rng.normal(scale=0.5, size=(len(x), T))
+    z[:, -1] = 0.0
+    return problem, np.concatenate([x, z], axis=1), direction[:len(x)], orientations(topology, x)
+
+
+@pytest.mark.parametrize("substeps, sin_weight", [(1, 0.0), (2, 1.0)])
+def test_free_timing_jacobian_matches_finite_differences(substeps, sin_weight):
+    """The residuals' derivatives with respect to the gap logits (and the geometry), through the
+    crank pin, the dyads and the singularity penalty, against central differences."""
+    problem, x, direction, orientation = free_problem(five_node(), substeps, sin_weight)
+    r, jac = residuals(problem, x, direction, orientation, True)
+    assert np.isfinite(r).all() and jac.shape == (*r.shape, x.shape[1])
+    if sin_weight:
+        assert np.any(r[:, 2 * T:-problem.geometry] > 0.0)       # some singularity penalties active
+    step = 1e-6
+    for column in list(range(problem.geometry, x.shape[1])) + [0, 3, problem.geometry - 1]:
+        up, down = x.copy(), x.copy()
+        up[:, column] += step
+        down[:, column] -= step
+        numeric = (residuals(problem, up, direction, orientation)[0]
+                   - residuals(problem, down, direction, orientation)[0]) / (2 * step)
+        assert np.allclose(jac[:, :, column], numeric, rtol=1e-5, atol=1e-6), column
+
+
+def hidden(n_nodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A hidden random linkage's curve at uneven random crank angles, in user units off the
+    origin, and those angles."""
+    rng = np.random.default_rng(seed)
+    linkage = random_linkage(n_nodes, rng)
+    angles = np.sort(rng.uniform(0.0, 2 * math.pi, T))
+    return 37.0 * simulate(linkage, angles).end_effector_path + np.array([120.0, -45.0]), angles
+
+
+def test_free_timing_recovers_a_hidden_four_node_linkage_at_uneven_angles():
+    user, _ = hidden(4, 2)
+    target, norm = normalize(user)
+    found = find_incumbents(target, 4, timing="free", seed=0)
+    best = found[0]
+    checked = match_timing(norm.linkage_to_user(best.linkage), user)
+    assert best.assembles and checked.assembles and checked.rms_rel < 1e-4
+    assert best.rms_rel == pytest.approx(match_timing(best.linkage, target).rms_rel, rel=1e-6, abs=1e-12)
+    assert best.angles.shape == (T,) and np.all(np.diff(best.angles) >= 0.0)
+    assert best.angles[-1] < best.angles[0] + 2 * math.pi
+    assert [c.rank_key for c in found] == sorted(c.rank_key for c in found)
+
+
+def test_free_timing_fits_keep_a_pinned_centre_and_rank_by_the_matched_error():
+    user, _ = hidden(4, 3)
+    target, norm = normalize(user)
+    topology = canonical_form(Topology.of(four_bar()))
+    pin = norm.to_user([0.1, -0.2])
+    fits = fit_topology(topology, target, n_starts=4, rng=np.random.default_rng(0), timing="free",
+                        constraints=[FixedCentre(*pin)], normalization=norm)
+    assert fits and len(fits) <= 4
+    for f in fits:
+        assert np.allclose(f.linkage.motor.center, [0.1, -0.2], atol=1e-12)
+        assert f.matched is not None and f.sum_sq == f.matched.sum_sq
+        assert np.array_equal(f.angles, f.matched.angles) and np.all(np.diff(f.angles) >= 0.0)
+    assert [f.cost for f in fits] == sorted(f.cost for f in fits)

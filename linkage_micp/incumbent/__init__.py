@@ -42,7 +42,18 @@ exactly (:func:`~linkage_micp.kinematics.trajectory_error`, dense full cycle), h
 optional exact refinement only when it beats every candidate so far, and ranks the topologies
 by their best exact error.
 
-The package's modules: :mod:`~linkage_micp.incumbent.problem` (parameters, forward kinematics
+Under free timing (``timing="free"``, ``docs/timing.md``) the rows are ordered points and the
+``T`` sample angles are variables of the same Levenberg-Marquardt fit, monotone by construction:
+``t_0 = 0`` and positive gaps ``2*pi*softmax(z)`` of ``T`` logits, one fixed
+(:mod:`~linkage_micp.incumbent.angles`); their exact derivatives run through the crank pin and
+the dyads like the geometry's. The starts are aligned onto the target resampled uniformly in
+arc length, with angles uniform in arc length; the best fits are settled by alternation (angles
+re-matched by :func:`~linkage_micp.timing.match_timing`, refitted from there, the better kept, a
+bounded number of rounds), and every fit and candidate is scored by its ordered matched error,
+the one verification reports, and carries its matched angles.
+
+The package's modules: :mod:`~linkage_micp.incumbent.angles` (the free-timing angle
+parametrization), :mod:`~linkage_micp.incumbent.problem` (parameters, forward kinematics
 with derivatives, residuals), :mod:`~linkage_micp.incumbent.starts` (random and aligned starts,
 pinned nodes), :mod:`~linkage_micp.incumbent.least_squares` (Levenberg-Marquardt, :func:`hinge`),
 :mod:`~linkage_micp.incumbent.fit` (:class:`FitSetup`, :func:`fit_topology`),
