@@ -355,17 +355,18 @@ def _settle(problem: Problem, starts: _Starts, r: np.ndarray, closed: bool, roun
     fits, smallest ``cost`` first."""
     fits = [_matched(_fit_of(problem, starts, starts.x, r, s), problem.target, closed) for s in range(len(starts))]
     rows = np.asarray([s for s, f in enumerate(fits) if f is not None], dtype=int)
+    points = starts.x.copy()
     for _ in range(rounds):
         if rows.size == 0:
             break
-        moved = _reposed(problem, starts.take(rows), np.stack([fits[s].angles for s in rows]))
+        moved = _reposed(problem, starts.take(rows, points[rows]), np.stack([fits[s].angles for s in rows]))
         x, r = _converge(problem, moved, max_iterations, sin_weight)
         improved = []
         for j, s in enumerate(rows):
             refit = _matched(_fit_of(problem, moved, x, r, j), problem.target, closed)
             if refit is not None and refit.cost < fits[s].cost:
                 fits[s] = refit
-                starts.x[s] = x[j]
+                points[s] = x[j]
                 improved.append(s)
         rows = np.asarray(improved, dtype=int)
     return sorted((f for f in fits if f is not None), key=lambda f: f.cost)
