@@ -496,7 +496,7 @@ def test_free_timing_fits_keep_a_pinned_centre_and_rank_by_the_matched_error():
     pin = norm.to_user([0.1, -0.2])
     fits = fit_topology(topology, target, n_starts=4, rng=np.random.default_rng(0), timing="free",
                         constraints=[FixedCentre(*pin)], normalization=norm)
-    assert fits and len(fits) <= 4
+    assert fits and len(fits) <= 2
     for f in fits:
         assert np.allclose(f.linkage.motor.center, [0.1, -0.2], atol=1e-12)
         assert f.matched is not None and f.sum_sq == f.matched.sum_sq

@@ -35,10 +35,11 @@ if TYPE_CHECKING:
 
 __all__ = ["Fit", "FitSetup", "fit_topology", "SETTLE", "SETTLE_ROUNDS"]
 
-SETTLE = 4
+SETTLE = 2
 """Fits settled under free timing (:func:`fit_topology`'s ``settle``): the best by their own
-residual; the incumbent engine re-simulates as many (:func:`~linkage_micp.incumbent.find_incumbents`'s
-``evaluate``)."""
+residual. Matching dominates the cost of a free-timing fit (about 65% of the engine's time with
+4): on hidden 5-node linkages at uneven angles (T = 12, 16) 1, 2 and 4 reached the same errors
+at equal work (600), 2 in less time than 4 (16 s against 33 s, 24 s against 26 s)."""
 
 SETTLE_ROUNDS = 2
 """Rounds of re-matching and refitting per settled fit (``settle_rounds``): each costs one
