@@ -21,7 +21,7 @@ from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
 from .conflicts import no_topology_conflict
 from .incumbents import incumbents
 from .micp_stage import micp as micp_stage
-from .options import SynthesisOptions, SynthesisSettings
+from .options import SynthesisOptions, SynthesisSettings, target_samples
 from .results import SynthesisResult
 from .run import Progress, Run
 
@@ -64,8 +64,9 @@ def synthesize(
 
     ``options``: the tuning knobs (:class:`~linkage_micp.synthesis.SynthesisOptions`: ``pieces``,
     ``solver``, ``weight``, ``mip_gap``, ``incumbent_time``, ``incumbent_work``, ``cut_rounds``,
-    ``tolerance``, ``micp_options``, ``samples``, ``exact_rms_rel``). Each may also be given as a
-    keyword of the same name (``synthesize(target, solver="scip")``), but not both ways.
+    ``tolerance``, ``micp_options``, ``samples``, ``exact_rms_rel``, ``timing``, ``closed``). Each
+    may also be given as a keyword of the same name (``synthesize(target, solver="scip")``), but
+    not both ways.
     ``incumbent_time`` defaults to half of ``time_limit`` with the MICP (it stops early on an
     exact fit); the incumbent engine's budget is ``incumbent_work`` starts fitted, so that a
     seed gives the same answer on a fast and a loaded machine while the time is not reached.
@@ -78,6 +79,19 @@ def synthesize(
     answer is exact and the incumbent search stops (default: ten times what the target's written
     decimal precision alone causes, at least 1e-10; :func:`~linkage_micp.target.exact_tolerance`).
 
+    ``timing="free"`` (``docs/timing.md``): the rows of ``target`` are an ordered drawing (any
+    count, unevenly spaced) and the synthesis chooses the crank angle at which each is passed, in
+    order during one turn of the motor; ``closed=False`` makes it an open path. The fits and the
+    MICP use :func:`~linkage_micp.timing.untimed_samples` of it (``samples`` = T resamples it
+    equally in arc length; by default a drawing of more than
+    :data:`~linkage_micp.target.MAX_SAMPLES` points is resampled to that many); the incumbent
+    engine fits the angles with the geometry, the MICP orders the crank's sectors
+    (``MICPOptions(timing="free")``, started at the incumbent's matched angles), refinement
+    moves the angles too, and every candidate is verified and ranked at its matched angles
+    against those samples (:func:`~linkage_micp.verify.verify` with ``timing="free"``).
+    :attr:`SynthesisResult.samples` holds the samples used and :attr:`SynthesisResult.target`
+    the whole drawing.
+
     Every option is checked before any search (OptionsError naming it, also for an unknown
     keyword or a ``micp_options`` key that belongs elsewhere), and so is the solver's
     availability (SolverUnavailableError). When no topology of at most ``max_nodes`` nodes is
@@ -88,13 +102,15 @@ def synthesize(
     candidates verified so far, its :attr:`~SynthesisResult.interrupted` naming the signal.
     """
     points = check_target(target)
-    settings = SynthesisSettings.resolve(points, SynthesisOptions.merged(options, tuning), constraints,
+    merged = SynthesisOptions.merged(options, tuning)
+    samples, stride = target_samples(points, merged)
+    settings = SynthesisSettings.resolve(points, samples, stride, merged, constraints,
                                          max_nodes=max_nodes, time_limit=time_limit,
                                          min_transmission_angle=min_transmission_angle, seed=seed, micp=micp,
                                          solutions=solutions)
     if micp:
         _check_solver(settings.options.solver)
-    run = Run(points, settings, progress, log, constraints)
+    run = Run(points, samples, settings, progress, log, constraints)
     interrupted = None
     run.conflict = no_topology_conflict(run)
     try:

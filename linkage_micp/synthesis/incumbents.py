@@ -2,11 +2,12 @@
 
 Contract: :func:`incumbents` fits every topology of at most ``max_nodes`` nodes that the design
 constraints admit (:func:`~linkage_micp.incumbent.find_incumbents`, shaped by the constraints and
-the minimum transmission angle), refines and verifies the best few through
+the minimum transmission angle, under the run's timing), refines and verifies the best few through
 :meth:`~linkage_micp.synthesis.run.Run.consider`. :func:`refine_candidate` is the one exact
 refinement (Eq. NLP, :func:`~linkage_micp.refine.refine`) every stage uses: the run's minimum
 angle plus :data:`REFINE_MARGIN`, the design constraints, regions tightened while a node still
-breaks one between samples, Ipopt never past the run's time limit.
+breaks one between samples, Ipopt never past the run's time limit, and under free timing the
+crank angles moved with the geometry (Eq. NLP with angle variables).
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def _refiner(run: Run, constraints: Sequence[DesignConstraint], margin: float = 
         """One refinement, its Ipopt time capped by what is left of the run's time limit."""
         seconds = max(1.0, min(float(DEFAULT_REFINE_IPOPT_OPTIONS["max_cpu_time"]), run.remaining()))
         return refine(linkage, target, min_transmission_angle=run.settings.min_transmission_angle + REFINE_MARGIN,
-                      extra=extra, ipopt_options={"max_cpu_time": seconds})
+                      extra=extra, ipopt_options={"max_cpu_time": seconds}, **run.timing_keywords())
 
     return within_time
 
@@ -95,7 +96,8 @@ def incumbents(run: Run, budget: float) -> None:
                             admit=functools.partial(admits, run.constraints),
                             exact_needed=run.settings.solutions, work=run.settings.options.incumbent_work,
                             tolerance=run.settings.options.exact_rms_rel,
-                            required_sin=math.sin(run.settings.min_transmission_angle), **_fit_options(run))
+                            required_sin=math.sin(run.settings.min_transmission_angle),
+                            **run.timing_keywords(), **_fit_options(run))
     run.timed("incumbent", time.perf_counter() - start)
     run.note("incumbent", f"{len(found)} topologies fitted in {time.perf_counter() - start:.1f}s")
     alternatives = run.settings.solutions > 1

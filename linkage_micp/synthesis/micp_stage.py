@@ -62,24 +62,27 @@ def micp_options(run: Run, start: Linkage | None, *, overrides: bool = True) -> 
 
 def started_model(run: Run, options: MICPOptions, constraints: Sequence[DesignConstraint],
                   start: Linkage | None) -> tuple[Any, bool]:
-    """The MICP with ``constraints`` and ``start`` (user units, or None) as its MIP start;
+    """The MICP with ``constraints`` and ``start`` (user units, or None) as its MIP start (at its
+    matched angles under free timing, :meth:`~linkage_micp.synthesis.run.Run.start_angles`);
     returns ``(model, the start is a feasible point)``."""
     from ..model import build_model
 
     model = build_model(run.target, options, deadline=run.deadline - RESERVE)
-    return model, write_start(model, constraints, start)
+    return model, write_start(model, constraints, start, run.start_angles(start))
 
 
-def write_start(model: Any, constraints: Sequence[DesignConstraint], start: Linkage | None) -> bool:
-    """Write ``start`` onto ``model`` and (re-)add the design ``constraints`` after it (the
-    disjuncts of :class:`~linkage_micp.constraints.ForbiddenRegion` start from the positions
-    already set); True when the start is a feasible point of the whole model, cuts included."""
+def write_start(model: Any, constraints: Sequence[DesignConstraint], start: Linkage | None,
+                angles: Any = None) -> bool:
+    """Write ``start`` onto ``model`` at crank ``angles`` (one per sample; None: ``2 pi d / T``)
+    and (re-)add the design ``constraints`` after it (the disjuncts of
+    :class:`~linkage_micp.constraints.ForbiddenRegion` start from the positions already set);
+    True when the start is a feasible point of the whole model, cuts included."""
     from ..constraints import apply_to_micp
     from ..extract import constraint_violations, set_start
 
     if model.component("design_constraints") is not None:
         model.del_component("design_constraints")
-    feasible = start is not None and set_start(model, start)
+    feasible = start is not None and set_start(model, start, angles=angles)
     if constraints:
         apply_to_micp(model, constraints)
         feasible = feasible and not constraint_violations(model)
@@ -97,7 +100,8 @@ def wider(options: MICPOptions, other: MICPOptions) -> MICPOptions:
 def record_class(model: Any, samples: int) -> MICPClass:
     """The class the bound of the built MICP ``model`` holds over: its options' box, minimum rod
     length, sector guarantee (Eq. sectorFinal: ``[2 pi/M + eps, pi - 2 pi/M]`` whatever the
-    rods' directions), length relaxation and anchor bounds."""
+    rods' directions), length relaxation, anchor bounds and timing (free: the samples' crank
+    angles chosen in order, :mod:`linkage_micp.blocks.crank_order`)."""
     from ..blocks.rod_length import inner_error, outer_error
     from ..blocks.sectors import guaranteed_angle_range
 
@@ -115,7 +119,8 @@ def record_class(model: Any, samples: int) -> MICPClass:
                      angle_range_deg=(math.degrees(2 * math.pi / options.sectors + options.sector_epsilon),
                                       math.degrees(math.pi - 2 * math.pi / options.sectors)),
                      answer_angle_range_deg=(math.degrees(lo), math.degrees(hi)),
-                     anchor_bounds=None if model.anchor_bounds is None else model.anchor_bounds.to_dict())
+                     anchor_bounds=None if model.anchor_bounds is None else model.anchor_bounds.to_dict(),
+                     timing=options.timing)
 
 
 def skip_micp(run: Run, why: str) -> None:
@@ -186,7 +191,8 @@ def micp(run: Run) -> None:
             run.note("micp", f"no time left for round {number}")
             break
         if number > 1:  # start from the best verified topology not returned (so not cut) yet
-            accepted_start = write_start(model, run.constraints, _next_start(run, returned))
+            following = _next_start(run, returned)
+            accepted_start = write_start(model, run.constraints, following, run.start_angles(following))
         result = solve(model, solver=o.solver, time_limit=budget, mip_gap=o.mip_gap,
                        warmstart=bool(accepted_start), stall=max(MICP_STALL[0], MICP_STALL[1] * budget))
         run.timed("micp_solve", result.wall_time)

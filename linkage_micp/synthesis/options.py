@@ -26,6 +26,7 @@ from ..enumeration import MAX_ENUMERATED_NODES
 from ..errors import OptionsError
 from ..kinematics import simulate
 from ..target import Normalization, exact_tolerance, timed_samples
+from ..timing import TIMINGS, untimed_samples
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
 
 if TYPE_CHECKING:
@@ -34,7 +35,7 @@ if TYPE_CHECKING:
     from ..model import MICPOptions
 
 __all__ = ["SynthesisOptions", "SynthesisSettings", "size_micp_options", "check_micp_overrides",
-           "check_fields", "MAX_SECTORS"]
+           "check_fields", "target_samples", "MAX_SECTORS"]
 
 MAX_SECTORS = 64
 """Most SO(2) sector pairs M the pipeline gives the MICP: its class then holds linkages with
@@ -48,13 +49,15 @@ _REPORT_ORDER = ("max_nodes", "pieces", "solver", "time_limit", "min_transmissio
                  "min_transmission_angle_deg", "seed", "weight", "mip_gap", "micp", "T", "target_rows",
                  "sample_stride", "exact_rms_rel", "constraints", "solutions", "incumbent_work")
 """The order of the report's ``settings`` keys as other tools read them; a reported option not
-listed here follows them."""
+listed here follows them (an option reported ``"free"`` only under free timing, so that timed
+reports keep exactly these keys)."""
 
 
-def knob(default: Any, check: Callable[[Any], bool] | None, expect: str, *, report: bool = True,
+def knob(default: Any, check: Callable[[Any], bool] | None, expect: str, *, report: bool | str = True,
          micp: bool = False) -> Any:
     """A checked option field: ``check(value)`` is True for a good value, ``expect`` says what a
-    good value is (for the error), ``report`` puts it in the report's ``settings``, ``micp``
+    good value is (for the error), ``report`` puts it in the report's ``settings`` (``"free"``:
+    only under free timing, so that timed reports keep their keys), ``micp``
     passes it on to :class:`~linkage_micp.model.MICPOptions` (a field of the same name, which
     ``micp_options`` may then not repeat)."""
     return field(default=default, metadata={"check": check, "expect": expect, "report": report, "micp": micp})
@@ -141,9 +144,13 @@ class SynthesisOptions:
     loop stops, certified. ``micp_options``: overrides of
     :class:`~linkage_micp.model.MICPOptions` fields (not ``max_nodes``, ``pieces``, ``weight``:
     those are options here). ``samples``: how many of a timed target's rows the fits and the MICP
-    use (:func:`~linkage_micp.target.timed_samples`). ``exact_rms_rel``: the error at which an
-    answer is exact and the incumbent search stops (None:
-    :func:`~linkage_micp.target.exact_tolerance` of the target).
+    use (:func:`~linkage_micp.target.timed_samples`), or under free timing how many samples the
+    drawing is resampled to by arc length (:func:`~linkage_micp.timing.untimed_samples`).
+    ``exact_rms_rel``: the error at which an answer is exact and the incumbent search stops
+    (None: :func:`~linkage_micp.target.exact_tolerance` of the target). ``timing``: ``"timed"``
+    (row ``d`` at crank angle ``2 pi d / T``) or ``"free"`` (ordered rows at crank angles the
+    synthesis chooses, ``docs/timing.md``; passed on to the MICP's options). ``closed``: under
+    free timing, whether the curve closes (False: an open path covering part of a turn).
     """
 
     pieces: int = knob(9, lambda v: _whole(v) and v >= 2, "an integer >= 2 (breakpoints of the square bounds)",
@@ -161,11 +168,17 @@ class SynthesisOptions:
     micp_options: Mapping[str, Any] | None = knob(None, _micp_overrides, "None or a mapping of MICPOptions fields",
                                                   report=False)
     samples: int | None = knob(None, _maybe(lambda v: _integer(v) and v >= 1),
-                               "None or a positive integer that divides the target's rows", report=False)
+                               "None or a positive integer (timed: it divides the target's rows; free: the "
+                               "arc-length resample count, >= 4)", report=False)
     exact_rms_rel: float | None = knob(None, _maybe(lambda v: _number(v) and 0 <= v < 1), "None or a number in [0, 1)")
+    timing: str = knob("timed", lambda v: v in TIMINGS, f"one of {TIMINGS} ('free': ordered rows, docs/timing.md)",
+                       report="free", micp=True)
+    closed: bool = knob(True, lambda v: isinstance(v, bool), "True or False (False: an open path)", report="free")
 
     def __post_init__(self) -> None:
         check_fields(self)
+        if not self.closed and self.timing == "timed":
+            raise OptionsError("closed=False describes an open path without timing; pass timing='free' with it")
         object.__setattr__(self, "pieces", int(self.pieces))
         if self.micp_options is not None:   # a copy: the caller's dict may change later
             object.__setattr__(self, "micp_options", dict(self.micp_options))
@@ -221,22 +234,22 @@ class SynthesisSettings:
                               **self.micp_overrides)
 
     @classmethod
-    def resolve(cls, points: np.ndarray, options: SynthesisOptions, constraints: Sequence[DesignConstraint],
-                **keywords: Any) -> SynthesisSettings:
-        """The settings of a run on the checked target ``points``: ``keywords`` (the common
-        options of ``synthesize``), ``options`` with its defaults resolved (``weight``: that of
-        :class:`~linkage_micp.model.MICPOptions`; ``incumbent_work``:
+    def resolve(cls, points: np.ndarray, samples: np.ndarray, stride: int, options: SynthesisOptions,
+                constraints: Sequence[DesignConstraint], **keywords: Any) -> SynthesisSettings:
+        """The settings of a run on the checked target ``points`` and the ``samples`` the fits and
+        the MICP use (:func:`target_samples`, every ``stride``-th row when timed): ``keywords``
+        (the common options of ``synthesize``), ``options`` with its defaults resolved
+        (``weight``: that of :class:`~linkage_micp.model.MICPOptions`; ``incumbent_work``:
         :data:`~linkage_micp.incumbent.DEFAULT_WORK`; ``exact_rms_rel``:
-        :func:`~linkage_micp.target.exact_tolerance`), the samples' stride
-        (:func:`~linkage_micp.target.timed_samples`) and the constraints in words."""
+        :func:`~linkage_micp.target.exact_tolerance` of the rows as written) and the constraints
+        in words."""
         from ..incumbent import DEFAULT_WORK
 
-        stride = timed_samples(points, options.samples)[1]
         resolved = dataclasses.replace(
             options, weight=_default_weight() if options.weight is None else options.weight,
             incumbent_work=DEFAULT_WORK if options.incumbent_work is None else options.incumbent_work,
             exact_rms_rel=exact_tolerance(points) if options.exact_rms_rel is None else options.exact_rms_rel)
-        return cls(**keywords, options=resolved, T=len(points) // stride, target_rows=len(points),
+        return cls(**keywords, options=resolved, T=len(samples), target_rows=len(points),
                    sample_stride=stride, constraints=tuple(repr(c) for c in constraints))
 
     @property
@@ -253,12 +266,24 @@ class SynthesisSettings:
         """The report's ``settings`` (keys and values as other tools read them)."""
         values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.metadata.get("report", True)}
         values.pop("options")
+        free = self.options.timing == "free"
         values.update({f.name: getattr(self.options, f.name) for f in dataclasses.fields(self.options)
-                       if f.metadata["report"]})
+                       if f.metadata["report"] is True or (f.metadata["report"] == "free" and free)})
         values["min_transmission_angle_deg"] = self.min_transmission_angle_deg
         values["constraints"] = list(self.constraints)
         ordered = {key: values.pop(key) for key in _REPORT_ORDER}
         return {**ordered, **values}
+
+
+def target_samples(points: np.ndarray, options: SynthesisOptions) -> tuple[np.ndarray, int]:
+    """The rows of the checked target ``points`` that the fits and the MICP use, and their
+    stride: every ``k``-th row of a timed target (:func:`~linkage_micp.target.timed_samples`), or
+    under free timing the drawing's ordered samples, resampled equally in arc length when
+    ``options.samples`` asks for it or the drawing is long
+    (:func:`~linkage_micp.timing.untimed_samples`; stride 1)."""
+    if options.timing == "free":
+        return untimed_samples(points, options.samples, closed=options.closed), 1
+    return timed_samples(points, options.samples)
 
 
 SIZED = tuple(f.name for cls in (SynthesisSettings, SynthesisOptions) for f in dataclasses.fields(cls)

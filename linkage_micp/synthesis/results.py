@@ -86,7 +86,10 @@ class MICPClass:
     box``, rods at least ``min_length``, the angle at every movable node at every one of
     ``samples`` samples in ``angle_range_deg`` whatever the rods' directions (Eq. sectorFinal with
     ``sectors`` pairs), rod lengths as ``relaxation`` says, and the anchor cuts' bounds
-    (:meth:`~linkage_micp.anchor_bounds.AnchorBounds.to_dict`, or None)."""
+    (:meth:`~linkage_micp.anchor_bounds.AnchorBounds.to_dict`, or None). ``timing``: ``"timed"``
+    (sample ``d`` at crank angle ``2 pi d / T``, Eq. rotation) or ``"free"`` (the untimed
+    problem: the crank pin on its circle by sectors at every sample, the sectors of successive
+    samples in the turning sense with one wrap, :mod:`linkage_micp.blocks.crank_order`)."""
 
     max_nodes: int
     weight: float
@@ -101,6 +104,7 @@ class MICPClass:
     angle_range_deg: tuple[float, float]
     answer_angle_range_deg: tuple[float, float]
     anchor_bounds: Mapping[str, Any] | None
+    timing: str = "timed"
 
     def to_dict(self) -> dict[str, Any]:
         """The report's ``settings`` entries of the MICP's class (keys as other tools read them)."""
@@ -115,7 +119,17 @@ class MICPClass:
         return (f"{self.weight:g} * nodes over every linkage of at most {self.max_nodes} nodes whose "
                 f"nodes stay in the box |x|, |y| <= {self.box:g} (normalized), rods >= {self.min_length:g}, "
                 f"angles between {lo:.1f} and {hi:.1f} deg at every movable node at all {self.samples} samples "
-                f"(for rods in any direction), with {self.relaxation}{_anchor_text(self.anchor_bounds)}")
+                f"(for rods in any direction), with {self.relaxation}{_anchor_text(self.anchor_bounds)}"
+                f"{_timing_text(self.timing)}")
+
+
+def _timing_text(timing: str) -> str:
+    """The timing part of the class in words: nothing when timed, the ordered crank sectors when free."""
+    if timing == "timed":
+        return ""
+    return ("; the samples' crank angles are free (the untimed problem, docs/timing.md): the crank pin on its "
+            "circle by sectors at every sample, the sectors of successive samples advancing in the turning sense "
+            "with one wrap (ordered crank sectors)")
 
 
 def _anchor_text(bounds: Mapping[str, Any] | None) -> str:
@@ -145,8 +159,9 @@ class Certificate:
         """The certificate in words (:attr:`SynthesisResult.bound_statement`)."""
         if self.bound is None or self.micp_class is None:
             return "no MICP bound (the MICP was not solved or returned no bound)"
+        exact = "exact untimed problem" if self.micp_class.timing == "free" else "exact problem"
         return ("lower bound on sum_sq (normalized units: target box centred, larger side 1) + "
-                f"{self.micp_class.text()}; a bound of the relaxation, so also of the exact problem over that class")
+                f"{self.micp_class.text()}; a bound of the relaxation, so also of the {exact} over that class")
 
 
 @dataclass
@@ -172,12 +187,23 @@ class SynthesisResult:
     micp_skipped: str | None = None
     """Why the MICP was not solved although it was asked for (no time left, a build that did
     not fit in the budget), or None."""
+    sampled: np.ndarray | None = None
+    """The samples the fits, the MICP and (under free timing) verification used; None: every
+    ``sample_stride``-th row of :attr:`target`."""
+
+    @property
+    def timing(self) -> str:
+        """``"timed"`` or ``"free"`` (``docs/timing.md``)."""
+        return self.settings.options.timing
 
     @property
     def samples(self) -> np.ndarray:
-        """The target rows the fits and the MICP used: every ``sample_stride``-th row of
-        :attr:`target` (all rows are kept in :attr:`target`, and verification scores them all)."""
-        return self.target[:: self.sample_stride]
+        """The samples the fits and the MICP used. Timed: every ``sample_stride``-th row of
+        :attr:`target` (all rows are kept in :attr:`target`, and verification scores them all).
+        Free timing: the ordered samples of the drawing :attr:`target`
+        (:func:`~linkage_micp.timing.untimed_samples`), against which every candidate was verified
+        at its matched angles."""
+        return self.target[:: self.sample_stride] if self.sampled is None else self.sampled
 
     @property
     def ok(self) -> bool:
@@ -268,8 +294,7 @@ class SynthesisResult:
             "micp_rounds": [r.to_dict() for r in self.rounds],
             "candidates": [c.to_dict() for c in self.candidates],
             "normalization": {"scale": self.normalization.scale, "offset": list(self.normalization.offset)},
-            "target": {"rows": len(self.target), "samples": len(self.samples), "sample_stride": self.sample_stride,
-                       "points": self.target.tolist()},
+            "target": self._target_record(),
             "solutions": [{"rank": rank, **c.to_dict(), "topology": _topology_text(c.linkage)}
                           for rank, c in enumerate(self.solutions, 1)],
             "infeasible": self.infeasible,
@@ -278,6 +303,14 @@ class SynthesisResult:
             "interrupted": self.interrupted,
             "log": self.log,
         }
+
+    def _target_record(self) -> dict[str, Any]:
+        """The report's ``target``: its rows, and under free timing the samples used besides."""
+        record = {"rows": len(self.target), "samples": len(self.samples), "sample_stride": self.sample_stride,
+                  "points": self.target.tolist()}
+        if self.timing == "free":
+            record.update(timing="free", closed=self.settings.options.closed, sample_points=self.samples.tolist())
+        return record
 
     def summary(self) -> str:
         """A one-screen summary."""
@@ -305,6 +338,8 @@ class SynthesisResult:
         if self.sample_stride > 1:
             lines.append(f"target: {len(self.target)} rows, every {self.sample_stride}th used as the "
                          f"{len(self.samples)} samples of the fits and the MICP; verified against all rows")
+        if self.timing == "free":
+            lines.append(_free_timing_text(self))
         if self.rounds:
             r = self.rounds[-1]
             lines.append(f"MICP: {len(self.rounds)} round(s), last status {r.status}; bound {self.bound}, "
@@ -366,6 +401,15 @@ class SynthesisResult:
             raise LinkageMicpError("animate: this synthesis found no verified linkage; "
                                    "raise time_limit or max_nodes and synthesize again")
         return inline_animation(self.linkage, self.target, frames=frames, fps=fps)
+
+
+def _free_timing_text(result: SynthesisResult) -> str:
+    """The summary's line on a target without timing: its samples and the shape distances."""
+    shape = "" if result.verification is None else \
+        f"; chamfer {result.verification.chamfer:.3e}, hausdorff {result.verification.hausdorff:.3e}"
+    path = "closed" if result.settings.options.closed else "open"
+    return (f"target without timing ({path}): {len(result.target)} rows, {len(result.samples)} ordered samples "
+            f"used and verified at their matched crank angles{shape}")
 
 
 def _save_linkage(linkage: Linkage, verification: Verification, target: np.ndarray, folder: Path) -> dict[str, Path]:

@@ -37,10 +37,10 @@ Progress = Callable[[str, Mapping[str, Any]], None]
 class Run:
     """State of one :func:`synthesize` call: clock, log, candidates."""
 
-    def __init__(self, target: np.ndarray, settings: SynthesisSettings, progress: Progress | None, log: bool,
-                 constraints: Sequence[DesignConstraint]) -> None:
+    def __init__(self, target: np.ndarray, samples: np.ndarray, settings: SynthesisSettings,
+                 progress: Progress | None, log: bool, constraints: Sequence[DesignConstraint]) -> None:
         self.full = target
-        self.target = target[:: settings.sample_stride]
+        self.target = samples
         self.constraints = tuple(constraints)
         self.unit, self.norm = normalize(self.target)
         self.settings = settings
@@ -86,13 +86,37 @@ class Run:
         """The MICP's objective of an exact linkage: normalized sum_sq + w * nodes."""
         return sum_sq / self.norm.scale**2 + self.settings.options.weight * len(linkage.nodes)
 
+    @property
+    def free(self) -> bool:
+        """True under free timing (``docs/timing.md``): the samples are ordered points."""
+        return self.settings.options.timing == "free"
+
+    def timing_keywords(self) -> dict[str, Any]:
+        """The ``timing`` and ``closed`` keywords of the engines (refinement, verification,
+        the incumbent engine) for this run."""
+        return dict(timing=self.settings.options.timing, closed=self.settings.options.closed)
+
+    def start_angles(self, linkage: Linkage | None) -> np.ndarray | None:
+        """The crank angles at which ``linkage`` (user units) meets the samples, for a MIP start:
+        None when timed (``2 pi d / T``), its matched angles under free timing (those of its
+        verification when it was considered, else :func:`~linkage_micp.timing.match_timing`)."""
+        from ..timing import match_timing
+
+        if not self.free or linkage is None:
+            return None
+        known = next((c.verification.angles for c in self.candidates if c.linkage is linkage), None)
+        return known if known is not None else \
+            match_timing(linkage, self.target, closed=self.settings.options.closed).angles
+
     def consider(self, source: str, linkage: Linkage) -> CandidateReport:
-        """Verify ``linkage`` (user units) and record it."""
+        """Verify ``linkage`` (user units) and record it: against every row when timed, against
+        the samples at their matched angles under free timing."""
         start = time.perf_counter()
-        verdict = verify(linkage, self.full, min_transmission_angle=self.settings.min_transmission_angle,
-                         constraints=self.constraints)
-        # The objective is the MICP's, over the samples it uses; verification scores every row.
-        sampled = verdict.error if self.full is self.target else trajectory_error(linkage, self.target)
+        verdict = verify(linkage, self.target if self.free else self.full,
+                         min_transmission_angle=self.settings.min_transmission_angle, constraints=self.constraints,
+                         **self.timing_keywords())
+        # The objective is the MICP's, over the samples it uses; a timed verification scores every row.
+        sampled = verdict.error if self.free or self.full is self.target else trajectory_error(linkage, self.target)
         self.timed("verify", time.perf_counter() - start)
         report = CandidateReport(source, linkage, verdict, self.objective(linkage, sampled.sum_sq))
         self.candidates.append(report)
@@ -107,4 +131,4 @@ class Run:
         return SynthesisResult(self.full, self.norm, None if best is None else best.linkage,
                                None if best is None else best.verification, self.candidates, self.rounds,
                                self.settings, self.times, self.lines, self.conflict, interrupted,
-                               self.settings.sample_stride, self.micp_class, self.micp_skipped)
+                               self.settings.sample_stride, self.micp_class, self.micp_skipped, self.target)
