@@ -17,7 +17,7 @@ if TYPE_CHECKING:
     from ..runner import Runner
 
 __all__ = ["PROG", "Subcommand", "SUBCOMMANDS", "subcommand", "integer", "number", "figure_path", "gif_path",
-           "writable_file", "add_linkage", "add_timing", "add_runner_arguments", "runner_of"]
+           "writable_file", "add_linkage", "add_timing", "closed_path", "add_runner_arguments", "runner_of"]
 
 PROG = "linkage-micp"
 
@@ -125,6 +125,14 @@ def add_timing(parser: argparse.ArgumentParser) -> None:
                              "at the crank angles that fit best (docs/timing.md)")
     parser.add_argument("--open", action="store_true",
                         help="with --timing free: the rows are an open path, covering part of a turn")
+
+
+def closed_path(args: argparse.Namespace) -> bool:
+    """Whether the target of :func:`add_timing`'s options closes (no ``--open``); an
+    OptionsError when ``--open`` comes without ``--timing free``."""
+    if args.open and args.timing == "timed":
+        raise OptionsError("--open describes a path without timing; add --timing free")
+    return not args.open
 
 
 def add_runner_arguments(parser: argparse.ArgumentParser, default: int | None = None) -> None:

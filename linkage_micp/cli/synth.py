@@ -12,7 +12,7 @@ from ..errors import OptionsError, SolverUnavailableError
 from ..outputs import reserve
 from ..target import load_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
-from .common import PROG, integer, number, subcommand
+from .common import PROG, add_timing, closed_path, integer, number, subcommand
 from .signals import SIGNALS, signal_exit
 
 # -- synth -------------------------------------------------------------------------------------
@@ -46,10 +46,12 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
                         help="exactly N nodes, or between LO and HI (either may be left out)")
     parser.add_argument("--rods", type=_count, metavar="N|LO:HI",
                         help="exactly N rods (crank + 2 per movable node), or between LO and HI")
+    add_timing(parser)
     parser.add_argument("--samples", type=integer(4), metavar="T",
-                        help="target rows the fits and the MICP use: every k-th row, so T must divide the row "
-                             "count (default: all rows up to 24, else the largest divisor of the row count up to 24); "
-                             "verification scores every row")
+                        help="timed: target rows the fits and the MICP use, every k-th row, so T must divide the "
+                             "row count (default: all rows up to 24, else the largest divisor of the row count up "
+                             "to 24), verification scores every row; --timing free: the drawing resampled to T "
+                             "points equally spaced in arc length (default: its points up to 24, else 24)")
     parser.add_argument("--solutions", type=integer(1), default=1, metavar="K",
                         help="up to K verified linkages of distinct topologies, written to DIR/1, DIR/2, ...")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
@@ -117,6 +119,7 @@ def _synth(args: argparse.Namespace) -> int:
     from ..progress import StageProgress
     from ..synthesis import synthesize
 
+    closed = closed_path(args)
     _solver_ready(args)
     target = load_target(args.target)
     constraints = _design_constraints(args)
@@ -125,7 +128,8 @@ def _synth(args: argparse.Namespace) -> int:
             result = synthesize(target, max_nodes=args.max_nodes, pieces=args.pieces, solver=args.solver,
                                 time_limit=args.time_limit, min_transmission_angle=math.radians(args.min_angle),
                                 seed=args.seed, micp=not args.no_micp, constraints=constraints,
-                                solutions=args.solutions, samples=args.samples, progress=progress)
+                                solutions=args.solutions, samples=args.samples, timing=args.timing, closed=closed,
+                                progress=progress)
         with SIGNALS.deferred():
             written = result.save(args.out)
     print(result.summary())
