@@ -188,7 +188,10 @@ def micp(run: Run) -> None:
     for number in range(1, last_round + 1):
         budget = _round_budget(run, len(returned))
         if budget < 1.0:
-            run.note("micp", f"no time left for round {number}")
+            if number == 1:
+                skip_micp(run, "no time left for its first round after building the MICP")
+            else:
+                run.note("micp", f"no time left for round {number}")
             break
         if number > 1:  # start from the best verified topology not returned (so not cut) yet
             following = _next_start(run, returned)
