@@ -12,12 +12,12 @@ from typing import TextIO
 
 import numpy as np
 
-from ..errors import OptionsError
 from ..kinematics import Simulation, simulate, trajectory_error
 from ..linkage import Linkage
 from ..outputs import atomic_path
 from ..target import load_target
-from .common import PROG, add_linkage, add_timing, figure_path, gif_path, integer, number, subcommand, writable_file
+from .common import (PROG, add_linkage, add_timing, closed_path, figure_path, gif_path, integer, number, subcommand,
+                     writable_file)
 
 def _warn_if_locked(sim: Simulation) -> None:
     """Report on stderr where a simulated linkage fails to assemble."""
@@ -81,14 +81,13 @@ def _check(args: argparse.Namespace) -> int:
     linkage does not assemble over the whole cycle."""
     from ..timing import match_timing, ordered_target
 
+    closed = closed_path(args)
     linkage, target = Linkage.load(args.linkage), load_target(args.target)
     if args.timing == "timed":
-        if args.open:
-            raise OptionsError("--open describes a path without timing; add --timing free")
         report = trajectory_error(linkage, target).to_dict()
     else:
-        ordered_target(target, closed=not args.open)
-        report = match_timing(linkage, target, closed=not args.open).to_dict()
+        ordered_target(target, closed=closed)
+        report = match_timing(linkage, target, closed=closed).to_dict()
     print(json.dumps(report, indent=2))
     if not report["assembles"]:
         failure = report["failure"] or {}
