@@ -63,7 +63,7 @@ import pyomo.environ as pe
 from numpy.typing import ArrayLike
 
 from .errors import OptionsError
-from .kinematics import TrajectoryError, crank_angles, simulate, trajectory_error
+from .kinematics import TrajectoryError, crank_angles, signed_area, simulate, trajectory_error
 from .linkage import FIXED, Linkage
 from .blocks.mechanism import Mechanism
 from .nlp import NLPResult, solve_nlp
@@ -179,9 +179,8 @@ def _fixed_pivot_rule(m, f, d, k):
 
 def _transmission_rule(m, i, p1, p2, d):
     """``o_i cross(P1 - N_i, P2 - N_i) >= sin(theta_min) L_1 L_2`` (non-singular dyad)."""
-    ax, ay = m.N[p1, d, 0] - m.N[i, d, 0], m.N[p1, d, 1] - m.N[i, d, 1]
-    bx, by = m.N[p2, d, 0] - m.N[i, d, 0], m.N[p2, d, 1] - m.N[i, d, 1]
-    return m.orientation[i] * (ax * by - ay * bx) >= m.sin_min * m.L[p1, i] * m.L[p2, i]
+    point = [(m.N[j, d, 0], m.N[j, d, 1]) for j in (p1, p2, i)]
+    return m.orientation[i] * signed_area(*point) >= m.sin_min * m.L[p1, i] * m.L[p2, i]
 
 
 def _residual_rule(m, d, k):

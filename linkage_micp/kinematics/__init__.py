@@ -9,7 +9,7 @@ with them and measures its trajectory error. Every name of both is importable fr
 from __future__ import annotations
 
 from . import core, simulation
-from .core import (cross, crank_pin, dyad, dyad_derivative, orientation, rod, transmission_sine,
+from .core import (cross, crank_pin, dyad, dyad_derivative, orientation, rod, signed_area, transmission_sine,
                    transmission_sine_derivative)
 from .simulation import (DENSE_STEPS, AssemblyFailure, Simulation, TrajectoryError, crank_angles, simulate,
                          trajectory_error)

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike
 
 __all__ = [
     "cross",
+    "signed_area",
     "orientation",
     "rod",
     "dyad",
@@ -53,6 +54,16 @@ def orientation(p1: ArrayLike, p2: ArrayLike, node: ArrayLike) -> np.ndarray:
     as floats ``1.0``/``-1.0`` over the leading axes."""
     node = np.asarray(node, dtype=float)
     return np.where(cross(np.asarray(p1, dtype=float) - node, np.asarray(p2, dtype=float) - node) >= 0.0, 1.0, -1.0)
+
+
+def signed_area(p1, p2, node):
+    """``cross(P1 - N, P2 - N)`` for points given as ``(x, y)`` pairs of numbers, arrays or
+    algebraic expressions (Pyomo's, in the refinement model): the quantity whose sign is the
+    orientation and which, over ``r1 r2``, is the transmission sine (Eq. dyad; Eq. NLP's
+    non-singularity constraint)."""
+    ax, ay = p1[0] - node[0], p1[1] - node[1]
+    bx, by = p2[0] - node[0], p2[1] - node[1]
+    return ax * by - ay * bx
 
 
 def rod(a: ArrayLike, b: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
