@@ -36,14 +36,15 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from _common import (QUICK_TARGETS, TARGETS, add_runner_arguments, command, figure_path, finish_machine, fmt,
-                     gallery, linkage_dir, machine, machine_line, option_suffix, relative, run_tasks, table, timed,
-                     variant, write_results)
+                     gallery, linkage_dir, machine, machine_line, option_suffix, relative, run_tasks, table, variant,
+                     write_results)
 from linkage_micp.linkage import Linkage
 from linkage_micp.synthesis import synthesize
 from linkage_micp.target import load_target, save_target
@@ -134,10 +135,15 @@ def _solve(name: str, points: np.ndarray, K: int, budget: float, seed: int, timi
     :func:`~linkage_micp.verify.verify` verdict (timed: every row; free: the samples it used, at
     their matched angles)."""
     extra = {} if S is None else {"pieces": S}
-    result, wall = timed(synthesize, points, max_nodes=K, time_limit=budget, seed=seed, timing=timing, **extra)
-    row: dict[str, Any] = {"target": name, "K": K, "timing": timing, "wall": wall, "rows": len(points),
-                           "samples": len(result.samples), "linkage": None, "rms_rel": None, "valid": False,
-                           "nodes": None}
+    row: dict[str, Any] = {"target": name, "K": K, "timing": timing, "rows": len(points), "linkage": None,
+                           "rms_rel": None, "valid": False, "nodes": None, "error": None}
+    started = time.perf_counter()
+    try:
+        result = synthesize(points, max_nodes=K, time_limit=budget, seed=seed, timing=timing, **extra)
+    except Exception as error:  # a failed run is a row of the table (the error named), not the end of the batch
+        row.update(wall=time.perf_counter() - started, samples=None, error=f"{type(error).__name__}: {error}")
+        return row
+    row.update(wall=time.perf_counter() - started, samples=len(result.samples))
     if result.linkage is None:
         return row
     v = result.verification
@@ -187,7 +193,8 @@ def progress_line(row: dict) -> str:
     if "free_worse" in row:
         return (f"timed {fmt(row['timed']['rms_rel'])} free {fmt(row['free']['rms_rel'])}"
                 + (" FREE WORSE" if row["free_worse"] else ""))
-    return f"K {row['K']} rms_rel {fmt(row['rms_rel'])} chamfer {fmt(row.get('chamfer'))} {row['wall']:.0f} s"
+    return (f"K {row['K']} rms_rel {fmt(row['rms_rel'])} chamfer {fmt(row.get('chamfer'))} {row['wall']:.0f} s"
+            + (f" ERROR {row['error']}" if row["error"] else ""))
 
 
 # -- tables and pictures ----------------------------------------------------------------------------
@@ -201,6 +208,7 @@ def gallery_markdown(rows: list[dict], budget: float) -> list[str]:
              r["timed"]["wall"], r["free"]["wall"], "**FREE WORSE**" if r["free_worse"] else "ok"] for r in rows]
     lines += table(["target", "K", "T", "timed", "timed, re-timed", "free", "timed (s)", "free (s)", "free <= timed"],
                    body)
+    lines += _errors([run for r in rows for run in (r["timed"], r["free"])])
     worse = [r["target"] for r in rows if r["free_worse"]]
     lines += ["", f"Free timing at least as good (within a relative {TIE:g}, or both below {EXACT:g}): "
               f"{len(rows) - len(worse)} of {len(rows)} targets"
@@ -210,6 +218,8 @@ def gallery_markdown(rows: list[dict], budget: float) -> list[str]:
 
 def _cell(run: dict) -> str:
     """rms_rel [nodes] of one run, INVALID or none when so."""
+    if run["error"]:
+        return "ERROR"
     if run["linkage"] is None:
         return "none"
     return f"{fmt(run['rms_rel'])} [{run['nodes']}]" + ("" if run["valid"] else " INVALID")
@@ -224,13 +234,24 @@ def digitized_markdown(rows: list[dict], budget: float, picture: Path | None) ->
              "of the drawing's box. 'order' says whether every point is matched as near as any point of "
              "the path (the curve traced in order).", ""]
     body = [[r["target"], r["rows"], r["samples"], r["K"], r["nodes"], r["rms_rel"], r.get("drawing_rms_rel"),
-             r.get("chamfer"), r.get("hausdorff"), r.get("order_holds"), r["valid"] if r["linkage"] else "none",
-             r["wall"]] for r in rows]
+             r.get("chamfer"), r.get("hausdorff"), r.get("order_holds"), _verdict(r), r["wall"]] for r in rows]
     lines += table(["curve", "points", "samples", "K", "nodes", "rms_rel (samples)", "rms_rel (drawing)",
                     "chamfer", "hausdorff", "order", "valid", "time (s)"], body)
+    lines += _errors(rows)
     if picture is not None:
         lines += ["", f"![digitized curves by K]({picture.name})"]
     return lines
+
+
+def _verdict(run: dict) -> str | bool:
+    """valid (yes / no), none (no linkage) or ERROR (the synthesis raised)."""
+    return "ERROR" if run["error"] else run["valid"] if run["linkage"] else "none"
+
+
+def _errors(runs: list[dict]) -> list[str]:
+    """The runs whose synthesis raised, with the error (none: no lines)."""
+    failed = [f"- {r['target']}, K = {r['K']}, {r['timing']}: `{r['error']}`" for r in runs if r["error"]]
+    return ["", f"**{len(failed)} run(s) raised** (the synthesis, not this script):", "", *failed] if failed else []
 
 
 def picture_grid(rows: list[dict], out: Path) -> Path:
@@ -255,7 +276,7 @@ def picture_grid(rows: list[dict], out: Path) -> Path:
         if r["linkage"] is None:
             ax.plot(*drawing.T, color="tab:red")
             ax.set_aspect("equal")
-            ax.set_title(f"{head}: none", fontsize=8)
+            ax.set_title(f"{head}: {'ERROR' if r['error'] else 'none'}", fontsize=8)
             continue
         draw_linkage(Linkage.load(BENCH / r["linkage"]), ax=ax, target=untimed_samples(drawing), drawing=drawing,
                      timing="free", labels=False,

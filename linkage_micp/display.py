@@ -93,18 +93,17 @@ def linkage_html(linkage: Linkage) -> str:
 
 def target_view(result: SynthesisResult) -> dict[str, Any]:
     """The keywords of :func:`~linkage_micp.plotting.draw_linkage`, ``save_figure`` and ``animate``
-    that show ``result``'s target as its verification scored it.
+    that show ``result``'s target as its settings say it was scored.
 
-    Timed: ``{"target": result.target}``. Free timing (the verdict's ``timing``, ``docs/timing.md``):
-    the samples used as the target, each joined to the end effector at its matched angle, and the
-    whole drawing (``result.target``) as the curve, closed as the verdict was:
+    Timed: ``{"target": result.target}``. Free timing (``result.timing``, ``docs/timing.md``): the
+    samples used as the target, each joined to the end effector at its matched angle, and the
+    whole drawing (``result.target``) as the curve, closed as the run's ``closed`` option says:
     ``{"target": result.samples, "drawing": result.target, "timing": "free", "closed": ...}``.
     """
-    verification = result.verification
-    if verification is None or verification.matched is None:
+    if result.timing != "free":
         return {"target": result.target}
     return {"target": result.samples, "drawing": result.target, "timing": "free",
-            "closed": verification.matched.closed}
+            "closed": result.settings.options.closed}
 
 
 def result_png(result: SynthesisResult) -> bytes | None:

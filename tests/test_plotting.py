@@ -313,3 +313,26 @@ def test_the_pictures_example_of_the_timing_page_runs(tmp_path, monkeypatch):
     exec(compile(code, "timing.md Pictures", "exec"), {})
     with Image.open(tmp_path / "docs" / "images" / "free_timing.png") as image:
         assert image.format == "PNG" and image.width > 400
+
+
+def test_a_free_timing_result_is_drawn_with_its_samples_and_its_drawing():
+    from linkage_micp.display import result_png, target_view
+    from linkage_micp.synthesis import synthesize
+
+    angles = np.sort(np.random.default_rng(7).uniform(0.0, 2 * np.pi, 100))
+    drawing = simulate(FOUR_BAR, angles).end_effector_path
+    result = synthesize(drawing, timing="free", samples=10, max_nodes=4, micp=False, time_limit=20)
+    assert result.ok
+    view = target_view(result)
+    assert view["timing"] == "free" and view["closed"] is True
+    np.testing.assert_array_equal(view["target"], result.samples)
+    np.testing.assert_array_equal(view["drawing"], drawing)
+    ax = draw_linkage(result.linkage, **view)
+    on_path = simulate(result.linkage, result.verification.angles).end_effector_path
+    segments = _whiskers(ax, 10)
+    np.testing.assert_allclose(segments[:, 0], on_path, atol=1e-9)
+    np.testing.assert_array_equal(segments[:, 1], result.samples)
+    assert result_png(result).startswith(b"\x89PNG")
+    timed = synthesize(drawing[::10], max_nodes=4, micp=False, time_limit=20)
+    timed_view = target_view(timed)
+    assert list(timed_view) == ["target"] and timed_view["target"] is timed.target
