@@ -41,14 +41,18 @@ model = build_model(target, MICPOptions(max_nodes=4, box=2.5))
 print(model_statistics(model))
 
 # %% [markdown]
-# The variables a rule needs are on the named blocks (see the
-# [architecture](../architecture.md) page and `linkage_micp.model`):
+# The variables a rule needs are on one block, `model.mechanism` (see the
+# [architecture](../architecture.md) page and `linkage_micp.blocks.mechanism`):
 #
-# - `model.state.N[i, d, a]`: position of node `i` at sample `d`, axis `a` (0: x, 1: y);
-# - `model.state.F[i]`: 1 when node `i` is a fixed pivot (and `model.state.U[i]` when it is used);
-# - `model.crank.c[a]`: the crank centre.
+# - `model.mechanism.N[i, d, a]`: position of node `i` at sample `d`, axis `a` (0: x, 1: y);
+# - `model.mechanism.F[i]`: 1 when node `i` is a fixed pivot (and `model.mechanism.U[i]` when it
+#   is used);
+# - `model.mechanism.c[a]`: the crank centre; `model.mechanism.r` and `.L[rod]`: the crank radius
+#   and the rod lengths.
 #
-# All in normalized units. A rule that should hold only for fixed nodes uses the binary as a
+# The refinement model (`linkage_micp.refine.build_refine_model`) declares the same block under
+# the same names, with the topology fixed, so a rule written against `model.mechanism` holds in
+# both. All in normalized units (`model.mechanism.box` is `B`). A rule that should hold only for fixed nodes uses the binary as a
 # big-M switch: positions lie in `[-B, B]`, so a difference of two is at most `2B`.
 
 # %% [markdown]
@@ -65,9 +69,9 @@ from pyomo.core.base.block import BlockData, declare_custom_block
 
 def _on_rail(block, i, sign):
     """|y_i - c_y| <= tol when node i is fixed (F_i = 1); relaxed by 2B otherwise."""
-    m = block.model()
-    slack = 2 * m.state.config.box * (1 - m.state.F[i])
-    return sign * (m.state.N[i, 0, 1] - m.crank.c[1]) <= block.tol + slack
+    mech = block.model().mechanism
+    slack = 2 * mech.box * (1 - mech.F[i])
+    return sign * (mech.N[i, 0, 1] - mech.c[1]) <= block.tol + slack
 
 
 @declare_custom_block(name="GroundRail", rule="build")
@@ -76,7 +80,7 @@ class GroundRailData(BlockData):
 
     def build(self, *args, tol):
         self.tol = pyo.Param(initialize=tol, mutable=True)
-        self.rail = pyo.Constraint(list(self.model().state.nodes), [-1, 1], rule=_on_rail)
+        self.rail = pyo.Constraint(list(self.model().mechanism.nodes), [-1, 1], rule=_on_rail)
 
 
 model.ground_rail = GroundRail(tol=0.005)
