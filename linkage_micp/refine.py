@@ -14,9 +14,8 @@ constraints are all quadratic in the node positions ``N_i^d`` at the ``T`` targe
   ``e^d = N_ee^d - target_d`` as variables (linear constraints), so the expanded quadratic has no
   large constant that cancels in floating point near an exact fit.
 
-Ipopt solves it from the simulated pose of the given linkage (:mod:`linkage_micp.nlp`). The model is
-built in normalized units — the target's bounding box centred at the origin with its larger side
-equal to 1 — and the answer is mapped back to the caller's units, then re-simulated exactly.
+Ipopt solves it from the simulated pose of the given linkage (:mod:`linkage_micp.nlp`) in normalized
+units (the target's box centred, larger side 1); the answer is mapped back and re-simulated exactly.
 
 Model names (for ``extra`` callbacks; every quantity is in normalized units, a user-unit point
 ``p`` is ``(p - m.offset[k]) / m.scale`` there):
@@ -47,9 +46,8 @@ half angle, a unit vector ``(a_d, b_d) = (cos(phi_d/2), sin(phi_d/2))`` with ``b
 - ``N_m^d - c = R(direction * phi_d) (N_m^0 - c)``, bilinear in ``(C_d, S_d)`` and ``N_m^0 - c``;
 - ``a_d <= a_{d-1}`` for ``d >= 2``.
 
-Names: ``m.LATER`` samples ``1..T-1``; ``m.half[d, k]`` (``a_d``, ``b_d``), ``m.turn[d, k]``
-(``C_d``, ``S_d``); parameter ``m.direction``; constraints ``m.half_unit``, ``m.turn_angle``,
-``m.crank_pin``, ``m.crank_order`` (instead of ``m.crank_step``).
+Names: ``m.LATER`` samples ``1..T-1``; ``m.half[d, k]`` (``a_d``, ``b_d``), ``m.turn[d, k]`` (``C_d``, ``S_d``);
+parameter ``m.direction``; constraints ``m.half_unit``, ``m.turn_angle``, ``m.crank_pin``, ``m.crank_order``.
 """
 
 from __future__ import annotations

@@ -42,7 +42,7 @@ from pyomo.repn.plugins.lp_writer import LPWriter
 
 from linkage_micp.errors import OptionsError, SolverUnavailableError
 
-__all__ = ["SOLVERS", "STATUSES", "DEFAULT_THREADS", "SolveResult", "solve"]
+__all__ = ["SOLVERS", "SOLVER_MODULES", "STATUSES", "DEFAULT_THREADS", "SolveResult", "solve", "check_available"]
 
 SOLVERS = ("highs", "scip", "gurobi")
 """Solver names accepted by :func:`solve`."""
@@ -55,7 +55,8 @@ multidimensional knapsack, a 3 x 20 market split) HiGHS took 2.8-4.4 s with one 
 STATUSES = ("optimal", "time_limit", "stalled", "no_incumbent", "infeasible", "unbounded", "error")
 """Values of :attr:`SolveResult.status`."""
 
-_MODULES = {"highs": "highspy", "scip": "pyscipopt", "gurobi": "gurobipy"}
+SOLVER_MODULES = {"highs": "highspy", "scip": "pyscipopt", "gurobi": "gurobipy"}
+"""The Python package each solver needs (:func:`check_available`)."""
 _WORKER = Path(__file__).with_name("solvers") / "__main__.py"
 _LOG_TAIL = 40
 _EXIT_SECONDS = 5.0
@@ -159,9 +160,10 @@ def _check_options(solver: str, time_limit: float, mip_gap: float, threads: int 
         raise OptionsError(f"log={log!r} must be True, False or a callable taking one line")
 
 
-def _check_available(solver: str) -> None:
-    """Raise SolverUnavailableError if `solver` cannot be imported (or, for Gurobi, licensed)."""
-    module = _MODULES[solver]
+def check_available(solver: str) -> None:
+    """Raise SolverUnavailableError if ``solver`` cannot be imported (or, for Gurobi, licensed):
+    the one check of solver availability, used by :func:`solve`, ``synthesize`` and the CLI."""
+    module = SOLVER_MODULES[solver]
     if importlib.util.find_spec(module) is None:
         raise SolverUnavailableError(
             f"solver={solver!r} needs the Python package {module!r}, which is not installed; "
@@ -412,7 +414,7 @@ def solve(
     _check_options(solver, time_limit, mip_gap, threads, log)
     if stall is not None and not (isinstance(stall, (int, float)) and stall > 0):
         raise OptionsError(f"solve: stall must be a positive number of seconds or None, got {stall!r}")
-    _check_available(solver)
+    check_available(solver)
     if solver == "highs":
         _check_linear(model)
     with tempfile.TemporaryDirectory(prefix="linkage_micp_") as tmp:

@@ -20,7 +20,7 @@ from linkage_micp.solve import SolveResult, solve
 
 solve_mod = importlib.import_module("linkage_micp.solve")   # the module; linkage_micp.solve is the function
 
-HAS = {name: importlib.util.find_spec(mod) is not None for name, mod in solve_mod._MODULES.items()}
+HAS = {name: importlib.util.find_spec(mod) is not None for name, mod in solve_mod.SOLVER_MODULES.items()}
 BOTH = [
     pytest.param(s, marks=pytest.mark.skipif(not HAS[s], reason=f"{s} not installed"))
     for s in ("highs", "scip")
@@ -411,7 +411,7 @@ def test_bad_options_raise(kwargs):
 
 
 def test_missing_solver_package_raises(monkeypatch):
-    monkeypatch.setitem(solve_mod._MODULES, "highs", "highspy_is_not_installed")
+    monkeypatch.setitem(solve_mod.SOLVER_MODULES, "highs", "highspy_is_not_installed")
     with pytest.raises(SolverUnavailableError, match="highspy_is_not_installed"):
         solve(knapsack(), "highs")
 

@@ -100,15 +100,15 @@ def _design_constraints(args: argparse.Namespace) -> list:
 
 def _solver_ready(args: argparse.Namespace) -> None:
     """An OptionsError in CLI terms, before any search, when ``--solver`` cannot run."""
-    from ..solve import _MODULES, _check_available
+    from ..solve import SOLVER_MODULES, check_available
 
     if args.no_micp:
         return
     try:
-        _check_available(args.solver)
+        check_available(args.solver)
     except SolverUnavailableError as exc:
         why = f"has no usable licence ({exc.__cause__})" if exc.__cause__ is not None else \
-            f"needs the Python package {_MODULES[args.solver]!r}, which is not installed"
+            f"needs the Python package {SOLVER_MODULES[args.solver]!r}, which is not installed"
         raise OptionsError(f"--solver {args.solver} {why}; use --solver highs or --solver scip, "
                            "or --no-micp for the incumbent engine only") from None
 

@@ -136,9 +136,9 @@ def _incumbent_budget(settings: SynthesisSettings) -> float:
 def _check_solver(solver: str) -> None:
     """A clear error now, not after the incumbent stage, when the solver is missing
     (:mod:`linkage_micp.solve`'s check, with the way round it)."""
-    from ..solve import _check_available
+    from ..solve import check_available
 
     try:
-        _check_available(solver)
+        check_available(solver)
     except SolverUnavailableError as err:
         raise SolverUnavailableError(f"{err}; or pass micp=False for the incumbent engine only") from err
