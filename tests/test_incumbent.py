@@ -502,3 +502,19 @@ def test_free_timing_fits_keep_a_pinned_centre_and_rank_by_the_matched_error():
         assert f.matched is not None and f.sum_sq == f.matched.sum_sq
         assert np.array_equal(f.angles, f.matched.angles) and np.all(np.diff(f.angles) >= 0.0)
     assert [f.cost for f in fits] == sorted(f.cost for f in fits)
+
+
+
+def test_a_singular_normal_matrix_in_one_start_does_not_stop_the_batch():
+    """A singular damped system in one start of the batch (which once raised LinAlgError for
+    the whole batch, seen on a 450-point free-timing target) takes the least-norm step there,
+    while the regular start gets its exact Levenberg-Marquardt step."""
+    from linkage_micp.incumbent.least_squares import _step
+
+    damped = np.array([[[1.0, 1.0], [1.0, 1.0]], [[2.0, 0.0], [0.0, 4.0]]])
+    gradient = np.array([[[2.0], [2.0]], [[2.0], [2.0]]])
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.solve(damped, gradient)
+    step = _step(damped, gradient)
+    assert np.allclose(step[0, :, 0], [1.0, 1.0]) and np.allclose(step[1, :, 0], [1.0, 0.5])
+    assert np.isnan(_step(np.full((1, 2, 2), np.nan), gradient[:1])).all()

@@ -25,6 +25,20 @@ def hinge(value: np.ndarray, d_value: np.ndarray | None) -> tuple[np.ndarray, np
     return r, d.reshape(count, r.shape[1], -1)
 
 
+def _step(damped: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+    """The Levenberg-Marquardt steps ``damped^-1 gradient`` of a batch of starts; where a damped
+    normal matrix is singular (a parameter no residual depends on, with the damping underflowed)
+    the least-norm step of the pseudo-inverse, so that one start cannot stop the batch."""
+    try:
+        return np.linalg.solve(damped, gradient)
+    except np.linalg.LinAlgError:
+        pass
+    try:
+        return np.linalg.pinv(damped) @ gradient
+    except np.linalg.LinAlgError:      # NaN rows: no step, the start keeps its point
+        return np.full_like(gradient, np.nan)
+
+
 def levenberg_marquardt(
     residual: Callable[[np.ndarray, np.ndarray, bool], tuple[np.ndarray, np.ndarray | None]],
     x: np.ndarray,
@@ -67,7 +81,7 @@ def levenberg_marquardt(
         diagonal = np.diagonal(normal, axis1=1, axis2=2) + 1e-12
         damped = normal + (lam[rows, None, None] * diagonal[:, :, None] + ~free[:, :, None]) * eye
         with np.errstate(all="ignore"):
-            trial = xa - np.linalg.solve(damped, gradient)[..., 0]
+            trial = xa - _step(damped, gradient)[..., 0]
             rt, _ = residual(trial, rows, False)
         ct = np.sum(rt * rt, axis=1)
         better = ct < cost[rows]

@@ -364,16 +364,18 @@ class SynthesisResult:
         output directory is replaced whole, and a failure leaves it as it was. A directory
         holding other files is refused (OptionsError), as is one another run is writing to
         (OutputBusyError)."""
+        from ..display import target_view
         from ..outputs import atomic_directory
 
+        view = target_view(self)
         with atomic_directory(directory) as tmp:
             written = {"report": tmp / "report.json"}
             written["report"].write_text(json.dumps(self.to_dict(), indent=2) + "\n")
             if self.linkage is not None:
-                written.update(_save_linkage(self.linkage, self.verification, self.target, tmp))
+                written.update(_save_linkage(self.linkage, self.verification, view, tmp))
             if self.settings.solutions > 1:
                 for rank, c in enumerate(self.solutions, 1):
-                    files = _save_linkage(c.linkage, c.verification, self.target, tmp / str(rank))
+                    files = _save_linkage(c.linkage, c.verification, view, tmp / str(rank))
                     files["verification"] = tmp / str(rank) / "verification.json"
                     files["verification"].write_text(json.dumps({"rank": rank, **c.to_dict()}, indent=2) + "\n")
                     written.update({f"{rank}/{key}": path for key, path in files.items()})
@@ -395,12 +397,12 @@ class SynthesisResult:
     def animate(self, frames: int = 36, fps: int = 12) -> InlineAnimation:
         """One crank cycle of the best verified linkage against the target, as an inline
         JavaScript animation (:func:`linkage_micp.display.inline_animation`)."""
-        from ..display import inline_animation
+        from ..display import inline_animation, target_view
 
         if self.linkage is None:
             raise LinkageMicpError("animate: this synthesis found no verified linkage; "
                                    "raise time_limit or max_nodes and synthesize again")
-        return inline_animation(self.linkage, self.target, frames=frames, fps=fps)
+        return inline_animation(self.linkage, frames=frames, fps=fps, **target_view(self))
 
 
 def _free_timing_text(result: SynthesisResult) -> str:
@@ -412,15 +414,18 @@ def _free_timing_text(result: SynthesisResult) -> str:
             f"used and verified at their matched crank angles{shape}")
 
 
-def _save_linkage(linkage: Linkage, verification: Verification, target: np.ndarray, folder: Path) -> dict[str, Path]:
-    """``linkage.json``, ``figure.png`` and ``animation.gif`` of one verified linkage."""
+def _save_linkage(linkage: Linkage, verification: Verification, view: Mapping[str, Any], folder: Path
+                  ) -> dict[str, Path]:
+    """``linkage.json``, ``figure.png`` and ``animation.gif`` of one verified linkage, its target
+    drawn as ``view`` says (:func:`linkage_micp.display.target_view`: free timing's samples at
+    their matched angles)."""
     from ..plotting import animate, save_figure
 
     folder.mkdir(parents=True, exist_ok=True)
     title = f"{len(linkage.nodes)} nodes, rms_rel {verification.error.rms_rel:.2e}"
     return {"linkage": linkage.save(folder / "linkage.json"),
-            "figure": save_figure(linkage, folder / "figure.png", target=target, title=title),
-            "animation": animate(linkage, folder / "animation.gif", target=target)}
+            "figure": save_figure(linkage, folder / "figure.png", title=title, **view),
+            "animation": animate(linkage, folder / "animation.gif", **view)}
 
 
 def _topology_text(linkage: Linkage) -> str:
