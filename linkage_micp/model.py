@@ -48,6 +48,7 @@ Every option of :class:`MICPOptions` is a switch for ablation studies.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -407,6 +408,18 @@ def _pin_topology(m: pyo.ConcreteModel, options: MICPOptions) -> None:
                 conn.P[i, s, j].fix(1 if j == pair[s] else 0)
 
 
+class _BudgetLogFilter(logging.Filter):
+    """Drops Pyomo's "Constructing component ... failed" log line when the failure is the build's
+    own :class:`~linkage_micp.errors.BudgetExceeded`: the caller gets the exception, and the
+    pipeline reports the skipped MICP in one line of its own."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not any(isinstance(arg, BudgetExceeded) for arg in (record.args or ()))
+
+
+_PYOMO_LOG = logging.getLogger("pyomo.core")
+
+
 def build_model(target: ArrayLike, options: MICPOptions | None = None, *,
                 deadline: float | None = None) -> pyo.ConcreteModel:
     """The MICP of Eq. MICP for a target curve ``(T, 2)`` in user units (see the module docstring).
@@ -416,7 +429,16 @@ def build_model(target: ArrayLike, options: MICPOptions | None = None, *,
     it has passed (a large K and T can take minutes to build). Raises
     :class:`~linkage_micp.errors.OptionsError` for impossible options or targets.
     """
-    options = MICPOptions() if options is None else options
+    quiet = _BudgetLogFilter()
+    _PYOMO_LOG.addFilter(quiet)
+    try:
+        return _build(target, MICPOptions() if options is None else options, deadline)
+    finally:
+        _PYOMO_LOG.removeFilter(quiet)
+
+
+def _build(target: ArrayLike, options: MICPOptions, deadline: float | None) -> pyo.ConcreteModel:
+    """:func:`build_model`'s blocks, in order, checking ``deadline`` between them."""
     unit, norm = normalize(_check_target(target, options))
     K, T, B, S = options.max_nodes, len(unit), float(options.box), options.pieces
     m = pyo.ConcreteModel(name="linkage_micp")

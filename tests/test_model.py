@@ -321,3 +321,20 @@ def test_free_timing_model_with_highs_bounds_the_untimed_fit():
     result = solve(m, "highs", time_limit=30, warmstart=True)
     assert result.ok and result.bound <= result.objective + 1e-9 <= start + 1e-6
     assert not constraint_violations(m, tol=1e-4)
+
+
+def test_a_build_past_its_deadline_inside_a_block_raises_without_pyomo_logging_an_error(monkeypatch, caplog):
+    """The deadline checked inside a per-sample block (a Pyomo rule) raises BudgetExceeded to the
+    caller, and Pyomo's "Constructing component ... failed" ERROR line is not printed."""
+    import linkage_micp.model as model_module
+    from linkage_micp.references import four_bar
+    from linkage_micp.errors import BudgetExceeded
+
+    def late_in_the_sectors(m, stage):
+        if stage.startswith("sectors of node"):
+            raise BudgetExceeded(f"build_model: stopped at {stage}")
+
+    monkeypatch.setattr(model_module, "_on_time", late_in_the_sectors)
+    with pytest.raises(BudgetExceeded, match="sectors of node"):
+        model_module.build_model(simulate(four_bar(), 8).end_effector_path, MICPOptions(max_nodes=4, pieces=5))
+    assert not [r for r in caplog.records if "Constructing component" in r.getMessage()]
