@@ -62,3 +62,30 @@ def simulate_document(doc: dict[str, Any], steps: int) -> dict[str, np.ndarray]:
 def end_effector_path(doc: dict[str, Any], steps: int) -> np.ndarray:
     """The path of the document's ``end_effector``."""
     return simulate_document(doc, steps)[doc["end_effector"]]
+
+
+def ordered_rms_rel(doc: dict[str, Any], target: np.ndarray, steps: int = 3600 * 64, starts: int = 8) -> float:
+    """rms_rel of the linkage document ``doc`` against the ordered ``target`` at the best ordered
+    angles found on a grid of ``steps`` crank steps (an upper bound of the exact ordered error), simulated by the
+    independent simulator; inf when the linkage does not assemble over the whole cycle.
+
+    Row 0 is tried at the ``starts`` best local minima of its distance to the path; from there
+    the rows follow in order within one turn: ``F_0 = C_0`` at the start only,
+    ``F_d(k) = C_d(k) + min_{j <= k} F_{d-1}(j)``."""
+    paths = simulate_document(doc, steps)
+    if not all(np.isfinite(p).all() for p in paths.values()):
+        return math.inf
+    path = paths[doc["end_effector"]]
+    cost = ((target[:, None, :] - path[None, :, :]) ** 2).sum(axis=2)
+    first = cost[0]
+    minima = np.flatnonzero((first <= np.roll(first, 1)) & (first <= np.roll(first, -1)))
+    best = math.inf
+    for k0 in minima[np.argsort(first[minima])][:starts]:
+        rolled = np.roll(cost, -k0, axis=1)
+        front = np.full(steps, math.inf)
+        front[0] = rolled[0, 0]
+        for row in rolled[1:]:
+            front = row + np.minimum.accumulate(front)
+        best = min(best, float(front.min()))
+    side = float(np.max(target.max(axis=0) - target.min(axis=0)))
+    return math.sqrt(best / len(target)) / side

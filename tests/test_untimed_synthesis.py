@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from independent_sim import simulate_document
+from independent_sim import ordered_rms_rel
 from linkage_micp.cli import main
 from linkage_micp.errors import OptionsError
 from linkage_micp.kinematics import simulate
@@ -40,42 +40,15 @@ def target(hidden) -> np.ndarray:
     return simulate(hidden, _uneven_angles(np.random.default_rng(11), 12)).end_effector_path * SCALE + OFFSET
 
 
-def independent_rms_rel(linkage: Linkage, target: np.ndarray, steps: int = 3600 * 64, starts: int = 8) -> float:
-    """rms_rel of ``linkage`` against the ordered ``target`` at the best ordered angles found on a
-    grid of ``steps`` crank steps (an upper bound of the exact ordered error), simulated by the
-    independent simulator; inf when the linkage does not assemble over the whole cycle.
-
-    Row 0 is tried at the ``starts`` best local minima of its distance to the path; from there
-    the rows follow in order within one turn: ``F_0 = C_0`` at the start only,
-    ``F_d(k) = C_d(k) + min_{j <= k} F_{d-1}(j)``."""
-    paths = simulate_document(linkage.to_dict(), steps)
-    if not all(np.isfinite(p).all() for p in paths.values()):
-        return math.inf
-    path = paths[linkage.to_dict()["end_effector"]]
-    cost = ((target[:, None, :] - path[None, :, :]) ** 2).sum(axis=2)
-    first = cost[0]
-    minima = np.flatnonzero((first <= np.roll(first, 1)) & (first <= np.roll(first, -1)))
-    best = math.inf
-    for k0 in minima[np.argsort(first[minima])][:starts]:
-        rolled = np.roll(cost, -k0, axis=1)
-        front = np.full(steps, math.inf)
-        front[0] = rolled[0, 0]
-        for row in rolled[1:]:
-            front = row + np.minimum.accumulate(front)
-        best = min(best, float(front.min()))
-    side = float(np.max(target.max(axis=0) - target.min(axis=0)))
-    return math.sqrt(best / len(target)) / side
-
-
 def test_the_independent_check_scores_a_wrong_order_as_such(hidden, target):
-    assert independent_rms_rel(hidden.transformed(SCALE, tuple(OFFSET)), target) < 1e-5
-    assert independent_rms_rel(hidden.transformed(SCALE, tuple(OFFSET)), target[::-1]) > 1e-3
+    assert ordered_rms_rel(hidden.transformed(SCALE, tuple(OFFSET)).to_dict(), target) < 1e-5
+    assert ordered_rms_rel(hidden.transformed(SCALE, tuple(OFFSET)).to_dict(), target[::-1]) > 1e-3
 
 
 def test_free_timing_recovers_a_hidden_four_bar_at_uneven_angles(target):
     result = synthesize(target, timing="free", max_nodes=4, micp=False, time_limit=60)
     assert result.ok and result.verification.valid and result.verification.timing == "free"
-    assert independent_rms_rel(result.linkage, target) < 1e-4
+    assert ordered_rms_rel(result.linkage.to_dict(), target) < 1e-4
     np.testing.assert_array_equal(result.samples, target)
     np.testing.assert_array_equal(result.target, target)
     angles = result.verification.angles
@@ -87,7 +60,7 @@ def test_free_timing_recovers_a_hidden_four_bar_at_uneven_angles(target):
 
 def test_free_timing_with_the_micp_runs_its_round_or_says_why_not(target):
     result = synthesize(target, timing="free", max_nodes=4, time_limit=45, incumbent_time=10)
-    assert result.ok and independent_rms_rel(result.linkage, target) < 1e-4
+    assert result.ok and ordered_rms_rel(result.linkage.to_dict(), target) < 1e-4
     if result.rounds:
         assert result.micp_class.timing == "free" and result.to_dict()["settings"]["sectors"] >= 8
         assert "untimed problem" in result.bound_statement or result.bound is None
@@ -104,7 +77,7 @@ def test_the_cli_writes_the_free_timing_report(target, tmp_path, capsys):
     assert verdict["timing"] == "free" and verdict["closed"] is True and len(verdict["angles"]) == 12
     assert verdict["chamfer"] is not None and verdict["hausdorff"] is not None and verdict["rms_rel"] < 1e-4
     assert report["settings"]["timing"] == "free" and report["target"]["sample_points"] == target.tolist()
-    assert independent_rms_rel(Linkage.load(out / "linkage.json"), target) < 1e-4
+    assert ordered_rms_rel(Linkage.load(out / "linkage.json").to_dict(), target) < 1e-4
     assert "without timing" in capsys.readouterr().out
 
 
