@@ -278,6 +278,8 @@ def test_signal_during_the_micp_kills_the_solver_and_keeps_the_verified_linkage(
     report = _assert_interrupted(tmp_path, out, err, signal.Signals(number).name, kids)
     assert report["ok"] is True and report["verification"]["valid"] is True   # the verified incumbent kept
     assert len(Linkage.load(tmp_path / "out" / "linkage.json").nodes) == 5
+    # a stopped run writes what it found and skips the slow animation
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["figure.png", "linkage.json", "report.json"]
 
 
 def test_the_solver_worker_exits_when_its_parent_goes(tmp_path):

@@ -357,7 +357,9 @@ class SynthesisResult:
         """Write ``report.json`` and the best linkage's ``linkage.json``, ``figure.png`` and
         ``animation.gif`` to ``directory``; with ``solutions > 1`` also each solution's files
         (and its ``verification.json``) to ``directory/1``, ``directory/2``, ... in rank order.
-        Returns the paths written (solution files keyed ``"1/linkage"``, ...).
+        Returns the paths written (solution files keyed ``"1/linkage"``, ...). An interrupted
+        result leaves out ``animation.gif`` (rendering it is most of the writing time; a stopped
+        run should end at once): :meth:`animate` still makes it.
 
         The files are written to a temporary directory beside ``directory`` that replaces it
         only when all are written (:func:`linkage_micp.outputs.atomic_directory`): a previous
@@ -367,15 +369,15 @@ class SynthesisResult:
         from ..display import target_view
         from ..outputs import atomic_directory
 
-        view = target_view(self)
+        view, animation = target_view(self), self.interrupted is None
         with atomic_directory(directory) as tmp:
             written = {"report": tmp / "report.json"}
             written["report"].write_text(json.dumps(self.to_dict(), indent=2) + "\n")
             if self.linkage is not None:
-                written.update(_save_linkage(self.linkage, self.verification, view, tmp))
+                written.update(_save_linkage(self.linkage, self.verification, view, tmp, animation))
             if self.settings.solutions > 1:
                 for rank, c in enumerate(self.solutions, 1):
-                    files = _save_linkage(c.linkage, c.verification, view, tmp / str(rank))
+                    files = _save_linkage(c.linkage, c.verification, view, tmp / str(rank), animation)
                     files["verification"] = tmp / str(rank) / "verification.json"
                     files["verification"].write_text(json.dumps({"rank": rank, **c.to_dict()}, indent=2) + "\n")
                     written.update({f"{rank}/{key}": path for key, path in files.items()})
@@ -414,18 +416,20 @@ def _free_timing_text(result: SynthesisResult) -> str:
             f"used and verified at their matched crank angles{shape}")
 
 
-def _save_linkage(linkage: Linkage, verification: Verification, view: Mapping[str, Any], folder: Path
-                  ) -> dict[str, Path]:
-    """``linkage.json``, ``figure.png`` and ``animation.gif`` of one verified linkage, its target
-    drawn as ``view`` says (:func:`linkage_micp.display.target_view`: free timing's samples at
-    their matched angles)."""
+def _save_linkage(linkage: Linkage, verification: Verification, view: Mapping[str, Any], folder: Path,
+                  animation: bool) -> dict[str, Path]:
+    """``linkage.json``, ``figure.png`` and (if ``animation``) ``animation.gif`` of one verified
+    linkage, its target drawn as ``view`` says (:func:`linkage_micp.display.target_view`: free
+    timing's samples at their matched angles)."""
     from ..plotting import animate, save_figure
 
     folder.mkdir(parents=True, exist_ok=True)
     title = f"{len(linkage.nodes)} nodes, rms_rel {verification.error.rms_rel:.2e}"
-    return {"linkage": linkage.save(folder / "linkage.json"),
-            "figure": save_figure(linkage, folder / "figure.png", title=title, **view),
-            "animation": animate(linkage, folder / "animation.gif", **view)}
+    written = {"linkage": linkage.save(folder / "linkage.json"),
+               "figure": save_figure(linkage, folder / "figure.png", title=title, **view)}
+    if animation:
+        written["animation"] = animate(linkage, folder / "animation.gif", **view)
+    return written
 
 
 def _topology_text(linkage: Linkage) -> str:
