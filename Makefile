@@ -22,7 +22,7 @@ demo: $(BIN)/.installed
 	$(BIN)/python -m linkage_micp.demo --out demo-out
 
 test: $(BIN)/.installed browser
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2
 
 # The viewer's browser test drives Debian's Chromium (tests/test_viewer.py); installed here when
 # missing and this is root on a Debian machine, else that one test is skipped (outside CI).
@@ -37,7 +37,7 @@ test-latest: browser
 	$(PYTHON) -m venv .venv-latest
 	.venv-latest/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[$(EXTRAS)]'
 	.venv-latest/bin/python -m pip freeze --exclude-editable > .venv-latest/versions.txt
-	.venv-latest/bin/python -m pytest -q
+	.venv-latest/bin/python -m pytest -q -n 2
 
 lock:
 	rm -rf .venv-lock
