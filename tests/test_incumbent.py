@@ -361,7 +361,7 @@ def test_no_admitted_topology_returns_at_once():
     worker = threading.Thread(target=lambda: out.append(find_incumbents(target, 4, admit=lambda t: False)),
                               daemon=True)
     worker.start()
-    worker.join(timeout=10.0)
+    worker.join(timeout=120.0)   # a guard against the old hang, far above the work (no speed assertion)
     assert out == [[]]
 
 

@@ -36,7 +36,8 @@ PACKAGE_PARENT = str(Path(linkage_micp.__file__).resolve().parents[1])
 ENDED_WITHIN = 60.0
 """Seconds a refused run may take in all (start-up included) on a loaded machine."""
 STOPPED_WITHIN = 20.0
-"""Seconds from a signal to the exit, writing the report, figure and GIF included."""
+"""Seconds from a signal to the exit on a loaded machine, writing the report and figure included
+(an interrupted run skips the GIF); the issue's goal on a normal machine is about 2 s."""
 
 
 # -- helpers -----------------------------------------------------------------------------------
