@@ -1,12 +1,16 @@
 """The incumbent engine's entry point: :func:`find_incumbents` fits every enumerated topology in
 rounds of successive halving (:mod:`~linkage_micp.incumbent.halving`) under a work budget and
-ranks their best linkages, exactly re-simulated, as :class:`Candidate` s. Under free timing
+ranks their best linkages, exactly re-simulated, as :class:`Candidate` s. Each round's fits run
+as a pool of tasks (:mod:`~linkage_micp.incumbent.pool`) on a
+:class:`~linkage_micp.runner.Runner`, serially by default; their results are taken in the
+order of the topologies, so any number of workers gives the same candidates. Under free timing
 (``docs/timing.md``) a candidate's error is the ordered matched error that verification reports
 (:func:`~linkage_micp.timing.match_timing`), so the engine and verification rank alike.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -20,12 +24,14 @@ from ..errors import LinkageMicpError, OptionsError
 from ..kinematics import TrajectoryError, trajectory_error
 from ..linkage import Linkage
 from ..target import check_target
+from ..runner import Runner
 from ..timing import MatchedTiming, check_timing, match_timing
 from ..topology import Topology
 from .fit import Fit, fit_topology
 from .halving import successive_halving
+from .pool import FitJob, FitTask, consume_in_order, tasks_of
 
-__all__ = ["DEFAULT_WORK", "Candidate", "find_incumbents"]
+__all__ = ["DEFAULT_WORK", "DEEP_ROUNDS", "Candidate", "default_work", "find_incumbents"]
 
 DEFAULT_WORK = 1200
 """Default work budget of :func:`find_incumbents`: starts fitted to convergence, summed over its
@@ -34,6 +40,21 @@ its 65 topologies and a little of the next. On the 2 cores of the development ma
 (load average 4-5.5), the 20-sample heart curve spends it in 17 s at K = 4, 31 s at K = 5 and
 43 s at K = 6 (a minimum angle of 20 degrees, which doubles the fitting grid, cost 1.5-2.3x as
 much at the same work); an exact fit stops the search far sooner."""
+
+DEEP_ROUNDS = 3
+"""Rounds of successive halving the default budget pays for beyond K = 6 (:func:`default_work`):
+round 0 over every topology, then two more over the better halves."""
+
+
+def default_work(max_nodes: int, n_starts: int = 8, directions: int = 2) -> int:
+    """The default work budget of :func:`find_incumbents` for topologies of up to ``max_nodes``
+    nodes: :data:`DEFAULT_WORK` up to K = 6; beyond, :data:`DEEP_ROUNDS` rounds of successive
+    halving (each costs about one round 0: half the topologies, twice the starts), so that every
+    one of the 291 topologies of K = 7 (2,136 of K = 8) is started at least once; the wall-clock
+    budget usually stops a K = 8 search first."""
+    if max_nodes <= 6:
+        return DEFAULT_WORK
+    return DEEP_ROUNDS * len(topologies_up_to(max_nodes)) * n_starts * directions
 
 
 @dataclass(frozen=True)
@@ -81,6 +102,12 @@ class _Scoring:
     started: float
     required_sin: float
 
+    def candidates(self, fits: list[Fit], evaluate: int) -> list[Candidate]:
+        """The ``evaluate`` best ``fits`` re-simulated exactly (:meth:`candidate`), best first
+        (:attr:`Candidate.rank_key`); run inside the pool's tasks."""
+        return sorted((self.candidate(f.linkage, f.topology, False, f.matched) for f in fits[:evaluate]),
+                      key=lambda c: c.rank_key)
+
     def candidate(self, linkage: Linkage, topology: Topology, refined: bool,
                   matched: MatchedTiming | None = None) -> Candidate:
         """``linkage`` exactly re-simulated against the target (dense full cycle): at the timed
@@ -96,21 +123,19 @@ class _Scoring:
 
 
 def _best_candidate(
-    fits: list[Fit],
+    ranked: list[Candidate],
     scoring: _Scoring,
-    evaluate: int,
     refine: Callable[[Linkage, np.ndarray], object] | None,
     refine_top: int,
     leader: Candidate | None,
 ) -> Candidate | None:
-    """The best of the ``evaluate`` best fits re-simulated exactly and of the ``refine`` hook's
-    results on the ``refine_top`` best of those, which are refined only when the best of them
-    beats ``leader`` (the best candidate so far over all topologies, or None): refinement costs
-    more than a fit, and spent on every topology it would starve the search. A refinement that
-    fails or raises a library error is skipped."""
-    ranked = sorted((scoring.candidate(f.linkage, f.topology, False, f.matched) for f in fits[:evaluate]),
-                    key=lambda c: c.rank_key)
-    out = list(ranked)
+    """The best of one fit's ``ranked`` candidates (:meth:`_Scoring.candidates`, best first) and
+    of the ``refine`` hook's results on the ``refine_top`` best of those, which are refined only
+    when the best of them beats ``leader`` (the best candidate so far over all topologies, or
+    None): refinement costs more than a fit, and spent on every topology it would starve the
+    search. A refinement that fails or raises a library error is skipped."""
+    out = [dataclasses.replace(c, time=time.perf_counter() - scoring.started) for c in ranked]
+    ranked = list(out)
     if refine is not None and ranked and (leader is None or ranked[0].rank_key < leader.rank_key):
         for c in ranked[:refine_top]:
             try:
@@ -142,6 +167,7 @@ def find_incumbents(
     required_sin: float = 0.0,
     timing: str = "timed",
     closed: bool = True,
+    runner: Runner | None = None,
     **fit_options: object,
 ) -> list[Candidate]:
     """Good linkages for ``target_unit`` over every topology of 3 to ``max_nodes`` nodes.
@@ -172,11 +198,17 @@ def find_incumbents(
     only within ``rounds`` rounds (None: no limit but ``work``). The search also stops as soon as
     ``exact_needed`` topologies have a candidate that assembles, meets ``required_sin`` and has
     ``rms_rel <= tolerance`` (several, when alternatives are wanted), and when ``time_budget`` seconds (wall clock,
-    checked before each fit) are spent: the clock only stops work, so the result depends only on
+    checked before each round and after each task of the pool) are spent: the clock only stops work, so the result depends only on
     ``seed`` and the options (each fit draws from a generator seeded with ``seed``, the round and
     the topology's position) unless the time budget cuts the search short. Returns one
     :class:`Candidate` per topology fitted — its best linkage over all rounds — assembling ones
     first, then by ``sum_sq``, then by size; none at once when no topology is admitted.
+
+    ``runner``: an entered :class:`~linkage_micp.runner.Runner` on which each round's fits run as
+    a pool of tasks (:mod:`~linkage_micp.incumbent.pool`; None: serially in this process). Each
+    fit's generator is seeded as above and the results are taken in the order of the topologies,
+    so every number of workers gives the same candidates; only the clock, checked after each
+    task, may stop a parallel search a little later or earlier than a serial one.
     """
     check_timing(timing)
     target = check_target(target_unit)
@@ -189,24 +221,72 @@ def find_incumbents(
         )
     scoring = _Scoring(target, timing, closed, time.perf_counter(), required_sin)
     topologies = [t for t in topologies_up_to(max_nodes) if admit is None or admit(t)]
-    directions = len(fit_options.get("directions", (1, -1)))
-    best: dict[int, Candidate] = {}
-    spent = 0
+    search = _Search(topologies, scoring, seed, evaluate, dict(fit_options, timing=timing, closed=closed),
+                     _Stopping(work, time_budget, tolerance, exact_needed), refine, refine_top)
+    successive_halving(len(topologies), lambda arms, round_, starts: search.round(runner, arms, round_, starts),
+                       search.rank, n_starts=n_starts, max_starts=max_starts, keep=keep, rounds=rounds)
+    return sorted(search.best.values(), key=lambda c: c.rank_key)
 
-    def fit(index: int, round_: int, starts: int) -> bool:
-        nonlocal spent
-        if spent >= work or time.perf_counter() - scoring.started > time_budget:
+
+@dataclass(frozen=True)
+class _Stopping:
+    """When :func:`find_incumbents` stops: ``work`` starts fitted, ``time_budget`` seconds, or
+    ``exact_needed`` topologies within ``tolerance``."""
+
+    work: int
+    time_budget: float
+    tolerance: float
+    exact_needed: int
+
+
+class _Search:
+    """The state of one :func:`find_incumbents` search: the best candidate per topology and the
+    work spent; :meth:`round` runs one round of successive halving as a pool of tasks."""
+
+    def __init__(self, topologies: list[Topology], scoring: _Scoring, seed: int, evaluate: int,
+                 fit_options: dict[str, object], stopping: _Stopping,
+                 refine: Callable[[Linkage, np.ndarray], object] | None, refine_top: int) -> None:
+        self.topologies, self.scoring, self.seed, self.evaluate = topologies, scoring, seed, evaluate
+        self.fit_options, self.stopping, self.refine, self.refine_top = fit_options, stopping, refine, refine_top
+        self.directions = len(fit_options.get("directions", (1, -1)))  # type: ignore[arg-type]
+        self.best: dict[int, Candidate] = {}
+        self.spent = 0
+
+    def rank(self, index: int) -> tuple[bool, float, int]:
+        """Successive halving's rank of topology ``index``: its best candidate's rank key."""
+        return self.best[index].rank_key if index in self.best else (True, math.inf, 0)
+
+    def _task(self, jobs: tuple[FitJob, ...]) -> FitTask:
+        return FitTask(jobs, tuple(self.topologies[j.index] for j in jobs), self.scoring.target, self.seed,
+                       self.scoring, self.evaluate, self.fit_options, fit_topology)
+
+    def _in_time(self) -> bool:
+        return time.perf_counter() - self.scoring.started <= self.stopping.time_budget
+
+    def round(self, runner: Runner | None, arms: list[int], round_: int, starts: int) -> bool:
+        """Fits of ``arms`` (in order) with ``starts`` starts per direction, as long as fewer
+        than ``work`` starts were fitted before each (decided before any runs: the work is
+        known in advance), as tasks of the pool on ``runner`` (None: serially). False when the
+        search is to stop: the work or time spent, or enough exact candidates."""
+        jobs = []
+        for index in arms:
+            if self.spent >= self.stopping.work:
+                break
+            jobs.append(FitJob(index, round_, starts))
+            self.spent += starts * self.directions
+        if not jobs or not self._in_time():
             return False
-        rng = np.random.default_rng([seed, round_, index])
-        fits = fit_topology(topologies[index], target, n_starts=starts, rng=rng, timing=timing, closed=closed,
-                            **fit_options)
-        spent += starts * directions
-        leader = min(best.values(), key=lambda c: c.rank_key, default=None)
-        found = _best_candidate(fits, scoring, evaluate, refine, refine_top, leader)
-        if found is not None and (index not in best or found.rank_key < best[index].rank_key):
-            best[index] = found
-        return sum(not c.rank_key[0] and c.rms_rel <= tolerance for c in best.values()) < exact_needed
+        tasks = tasks_of(jobs, self.topologies, self.directions, self._task)
+        done = consume_in_order(runner or Runner(workers=1), tasks, self._consume, self._in_time)
+        return done and len(jobs) == len(arms)
 
-    successive_halving(len(topologies), fit, lambda i: best[i].rank_key if i in best else (True, math.inf, 0),
-                       n_starts=n_starts, max_starts=max_starts, keep=keep, rounds=rounds)
-    return sorted(best.values(), key=lambda c: c.rank_key)
+    def _consume(self, job: FitJob, ranked: list[Candidate]) -> bool:
+        """One fit's candidates, in the order of the search: the topology's best kept (refined
+        when it leads, :func:`_best_candidate`). False when enough topologies are exact."""
+        leader = min(self.best.values(), key=lambda c: c.rank_key, default=None)
+        found = _best_candidate(ranked, self.scoring, self.refine, self.refine_top, leader)
+        index = job.index
+        if found is not None and (index not in self.best or found.rank_key < self.best[index].rank_key):
+            self.best[index] = found
+        exact = sum(not c.rank_key[0] and c.rms_rel <= self.stopping.tolerance for c in self.best.values())
+        return exact < self.stopping.exact_needed
