@@ -12,7 +12,7 @@ from ..errors import OptionsError, SolverUnavailableError
 from ..outputs import reserve
 from ..target import load_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
-from .common import PROG, add_timing, closed_path, integer, number, subcommand
+from .common import PROG, add_runner_arguments, add_timing, closed_path, integer, number, subcommand
 from .signals import SIGNALS, signal_exit
 
 # -- synth -------------------------------------------------------------------------------------
@@ -58,6 +58,7 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
                         help="writes linkage.json, report.json, figure.png, animation.gif; a new directory or "
                              "one a previous synth wrote (replaced whole when the run ends)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    add_runner_arguments(parser, default=1)
 
 
 def _count(text: str) -> int | tuple[int | None, int | None]:
@@ -129,7 +130,8 @@ def _synth(args: argparse.Namespace) -> int:
                                 time_limit=args.time_limit, min_transmission_angle=math.radians(args.min_angle),
                                 seed=args.seed, micp=not args.no_micp, constraints=constraints,
                                 solutions=args.solutions, samples=args.samples, timing=args.timing, closed=closed,
-                                progress=progress)
+                                progress=progress, workers=None if args.scheduler else args.workers,
+                                scheduler=args.scheduler)
         with SIGNALS.deferred():
             written = result.save(args.out)
     print(result.summary())

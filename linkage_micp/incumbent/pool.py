@@ -75,9 +75,10 @@ def job_cost(job: FitJob, topology: Topology, directions: int) -> int:
 
 
 def tasks_of(jobs: Sequence[FitJob], topologies: Sequence[Topology], directions: int,
-             make: Callable[[tuple[FitJob, ...]], FitTask], cost: int = TASK_COST) -> list[FitTask]:
+             make: Callable[[tuple[FitJob, ...]], FitTask], cost: int | None = None) -> list[FitTask]:
     """``jobs`` in order, cut into consecutive tasks (``make(jobs)``) of at least ``cost``
-    node-starts (:func:`job_cost`), the last one possibly less."""
+    node-starts (:func:`job_cost`; None: :data:`TASK_COST`), the last one possibly less."""
+    cost = TASK_COST if cost is None else cost
     tasks: list[FitTask] = []
     group: list[FitJob] = []
     spent = 0

@@ -89,15 +89,18 @@ def incumbents(run: Run, budget: float) -> None:
     ``solutions = k``, each refined)."""
     from ..constraints import admits
     from ..incumbent import find_incumbents
+    from ..runner import Runner
 
     start = time.perf_counter()
-    found = find_incumbents(run.unit, run.settings.max_nodes, time_budget=budget, seed=run.settings.seed,
-                            refine=functools.partial(_refine_in_user_units, run, _refiner(run, run.constraints)),
-                            admit=functools.partial(admits, run.constraints),
-                            exact_needed=run.settings.solutions, work=run.settings.options.incumbent_work,
-                            tolerance=run.settings.options.exact_rms_rel,
-                            required_sin=math.sin(run.settings.min_transmission_angle),
-                            **run.timing_keywords(), **_fit_options(run))
+    options = run.settings.options
+    with Runner(workers=options.workers, scheduler=options.scheduler) as runner:
+        found = find_incumbents(run.unit, run.settings.max_nodes, time_budget=budget, seed=run.settings.seed,
+                                refine=functools.partial(_refine_in_user_units, run, _refiner(run, run.constraints)),
+                                admit=functools.partial(admits, run.constraints),
+                                exact_needed=run.settings.solutions, work=options.incumbent_work,
+                                tolerance=options.exact_rms_rel,
+                                required_sin=math.sin(run.settings.min_transmission_angle), runner=runner,
+                                **run.timing_keywords(), **_fit_options(run))
     run.timed("incumbent", time.perf_counter() - start)
     run.note("incumbent", f"{len(found)} topologies fitted in {time.perf_counter() - start:.1f}s")
     alternatives = run.settings.solutions > 1

@@ -151,6 +151,9 @@ class SynthesisOptions:
     (row ``d`` at crank angle ``2 pi d / T``) or ``"free"`` (ordered rows at crank angles the
     synthesis chooses, ``docs/timing.md``; passed on to the MICP's options). ``closed``: under
     free timing, whether the curve closes (False: an open path covering part of a turn).
+    ``workers``, ``scheduler``: where the incumbent engine's topology search runs
+    (:class:`~linkage_micp.runner.Runner`: 1 serially, ``n`` on a local Dask cluster, or the
+    workers of a running scheduler, ``workers=None`` then); the answer is the same.
     """
 
     pieces: int = knob(9, lambda v: _whole(v) and v >= 2, "an integer >= 2 (breakpoints of the square bounds)",
@@ -174,6 +177,10 @@ class SynthesisOptions:
     timing: str = knob("timed", lambda v: v in TIMINGS, f"one of {TIMINGS} ('free': ordered rows, docs/timing.md)",
                        report="free", micp=True)
     closed: bool = knob(True, lambda v: isinstance(v, bool), "True or False (False: an open path)", report="free")
+    workers: int | None = knob(1, _maybe(lambda v: _integer(v) and v >= 1),
+                               "None (one per core) or a positive integer (1: serial, no Dask)", report=False)
+    scheduler: str | None = knob(None, _maybe(lambda v: isinstance(v, str) and bool(v)),
+                                 "None or a Dask scheduler's address tcp://HOST:PORT or scheduler file", report=False)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -243,11 +250,12 @@ class SynthesisSettings:
         :data:`~linkage_micp.incumbent.DEFAULT_WORK`; ``exact_rms_rel``:
         :func:`~linkage_micp.target.exact_tolerance` of the rows as written) and the constraints
         in words."""
-        from ..incumbent import DEFAULT_WORK
+        from ..incumbent import default_work
 
         resolved = dataclasses.replace(
             options, weight=_default_weight() if options.weight is None else options.weight,
-            incumbent_work=DEFAULT_WORK if options.incumbent_work is None else options.incumbent_work,
+            incumbent_work=default_work(keywords["max_nodes"]) if options.incumbent_work is None
+            else options.incumbent_work,
             exact_rms_rel=exact_tolerance(points) if options.exact_rms_rel is None else options.exact_rms_rel)
         return cls(**keywords, options=resolved, T=len(samples), target_rows=len(points),
                    sample_stride=stride, constraints=tuple(repr(c) for c in constraints))
