@@ -91,3 +91,14 @@ def test_two_workers_give_the_serial_answer():
         parallel = find_incumbents(target, 5, runner=runner, **options)
     assert len(serial) > 10
     assert _summary(serial) == _summary(parallel)
+
+
+@pytest.mark.skipif(not dask_available(), reason="needs dask.distributed")
+def test_synthesize_on_two_workers_gives_the_serial_linkage():
+    from linkage_micp.synthesis import synthesize
+
+    target = simulate(random_linkage(5, np.random.default_rng(4)), 12).end_effector_path * 40.0 + 300.0
+    runs = [synthesize(target, max_nodes=4, micp=False, seed=0, incumbent_work=160, time_limit=600.0,
+                       workers=workers) for workers in (1, 2)]
+    assert all(r.best is not None for r in runs)
+    assert runs[0].best.linkage.to_json() == runs[1].best.linkage.to_json()

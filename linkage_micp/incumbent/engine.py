@@ -31,7 +31,7 @@ from .fit import Fit, fit_topology
 from .halving import successive_halving
 from .pool import FitJob, FitTask, consume_in_order, tasks_of
 
-__all__ = ["DEFAULT_WORK", "DEEP_ROUNDS", "Candidate", "default_work", "find_incumbents"]
+__all__ = ["DEFAULT_WORK", "DEEP_ROUNDS", "REFINE_BELOW", "Candidate", "default_work", "find_incumbents"]
 
 DEFAULT_WORK = 1200
 """Default work budget of :func:`find_incumbents`: starts fitted to convergence, summed over its
@@ -40,6 +40,12 @@ its 65 topologies and a little of the next. On the 2 cores of the development ma
 (load average 4-5.5), the 20-sample heart curve spends it in 17 s at K = 4, 31 s at K = 5 and
 43 s at K = 6 (a minimum angle of 20 degrees, which doubles the fitting grid, cost 1.5-2.3x as
 much at the same work); an exact fit stops the search far sooner."""
+
+REFINE_BELOW = 1e-3
+"""rms_rel within which :func:`find_incumbents` refines a new leader during the search (where
+exact refinement may finish a fit the least squares left close); the final leader is refined
+in any case. Refining every new leader cost most of the engine's time on hidden 7-node targets
+(each Ipopt run takes seconds, while the workers wait for the results to be taken in order)."""
 
 DEEP_ROUNDS = 3
 """Rounds of successive halving the default budget pays for beyond K = 6 (:func:`default_work`):
@@ -122,29 +128,43 @@ class _Scoring:
                          time.perf_counter() - self.started, refined, error, self.required_sin, angles)
 
 
+def _refined(candidates: list[Candidate], scoring: _Scoring,
+             refine: Callable[[Linkage, np.ndarray], object]) -> list[Candidate]:
+    """The ``refine`` hook's results on ``candidates``, re-simulated exactly; a refinement that
+    fails or raises a library error is skipped."""
+    out = []
+    for c in candidates:
+        try:
+            result = refine(c.linkage, scoring.target)
+        except LinkageMicpError:
+            continue
+        if getattr(result, "success", True):
+            out.append(scoring.candidate(result.linkage, c.topology, True))
+    return out
+
+
 def _best_candidate(
     ranked: list[Candidate],
     scoring: _Scoring,
     refine: Callable[[Linkage, np.ndarray], object] | None,
     refine_top: int,
     leader: Candidate | None,
-) -> Candidate | None:
+    refine_below: float,
+) -> tuple[Candidate | None, bool]:
     """The best of one fit's ``ranked`` candidates (:meth:`_Scoring.candidates`, best first) and
-    of the ``refine`` hook's results on the ``refine_top`` best of those, which are refined only
-    when the best of them beats ``leader`` (the best candidate so far over all topologies, or
-    None): refinement costs more than a fit, and spent on every topology it would starve the
-    search. A refinement that fails or raises a library error is skipped."""
+    of the ``refine`` hook's results on the ``refine_top`` best of those, and whether they were
+    refined: only when the best of them beats ``leader`` (the best candidate so far over all
+    topologies, or None) and is within ``refine_below`` (rms_rel) of the target, where an exact
+    refinement may end the search. Refinement costs more than a fit (seconds of Ipopt, in the
+    process that takes the pool's results in order), and spent on every new leader far from
+    the target it would starve the search; :meth:`_Search.finish` refines the final leader."""
     out = [dataclasses.replace(c, time=time.perf_counter() - scoring.started) for c in ranked]
     ranked = list(out)
-    if refine is not None and ranked and (leader is None or ranked[0].rank_key < leader.rank_key):
-        for c in ranked[:refine_top]:
-            try:
-                result = refine(c.linkage, scoring.target)
-            except LinkageMicpError:
-                continue
-            if getattr(result, "success", True):
-                out.append(scoring.candidate(result.linkage, c.topology, True))
-    return min(out, key=lambda c: c.rank_key, default=None)
+    tried = refine is not None and bool(ranked) and ranked[0].rms_rel <= refine_below \
+        and (leader is None or ranked[0].rank_key < leader.rank_key)
+    if tried:
+        out += _refined(ranked[:refine_top], scoring, refine)
+    return min(out, key=lambda c: c.rank_key, default=None), tried
 
 
 def find_incumbents(
@@ -165,6 +185,7 @@ def find_incumbents(
     admit: Callable[[Topology], bool] | None = None,
     exact_needed: int = 1,
     required_sin: float = 0.0,
+    refine_below: float = REFINE_BELOW,
     timing: str = "timed",
     closed: bool = True,
     runner: Runner | None = None,
@@ -183,8 +204,9 @@ def find_incumbents(
     and ``|sin|`` over the dense full cycle), and ``refine(linkage, target_unit)`` — e.g.
     ``functools.partial(linkage_micp.refine.refine, min_transmission_angle=...)``, any callable
     returning an object with ``linkage`` and ``success`` — is applied to the ``refine_top`` best
-    when the best of them beats every candidate found so far (unsuccessful results and library
-    errors, e.g. a failed solver, are skipped). ``admit(topology)``, when given, selects the
+    when the best of them beats every candidate found so far and is within ``refine_below``
+    (rms_rel) of the target, and once more to the final leader when it was not refined
+    (unsuccessful results and library errors, e.g. a failed solver, are skipped). ``admit(topology)``, when given, selects the
     topologies to fit (e.g. :func:`linkage_micp.constraints.admits` of design constraints).
     ``required_sin``: candidates whose dense-cycle ``|sin|`` falls below it (the minimum
     transmission angle verification will ask) rank after those that meet it.
@@ -222,9 +244,10 @@ def find_incumbents(
     scoring = _Scoring(target, timing, closed, time.perf_counter(), required_sin)
     topologies = [t for t in topologies_up_to(max_nodes) if admit is None or admit(t)]
     search = _Search(topologies, scoring, seed, evaluate, dict(fit_options, timing=timing, closed=closed),
-                     _Stopping(work, time_budget, tolerance, exact_needed), refine, refine_top)
+                     _Stopping(work, time_budget, tolerance, exact_needed, refine_below), refine, refine_top)
     successive_halving(len(topologies), lambda arms, round_, starts: search.round(runner, arms, round_, starts),
                        search.rank, n_starts=n_starts, max_starts=max_starts, keep=keep, rounds=rounds)
+    search.finish()
     return sorted(search.best.values(), key=lambda c: c.rank_key)
 
 
@@ -237,6 +260,7 @@ class _Stopping:
     time_budget: float
     tolerance: float
     exact_needed: int
+    refine_below: float
 
 
 class _Search:
@@ -251,6 +275,7 @@ class _Search:
         self.directions = len(fit_options.get("directions", (1, -1)))  # type: ignore[arg-type]
         self.best: dict[int, Candidate] = {}
         self.spent = 0
+        self.tried: set[int] = set()       # topologies whose best candidate went through refinement
 
     def rank(self, index: int) -> tuple[bool, float, int]:
         """Successive halving's rank of topology ``index``: its best candidate's rank key."""
@@ -284,9 +309,24 @@ class _Search:
         """One fit's candidates, in the order of the search: the topology's best kept (refined
         when it leads, :func:`_best_candidate`). False when enough topologies are exact."""
         leader = min(self.best.values(), key=lambda c: c.rank_key, default=None)
-        found = _best_candidate(ranked, self.scoring, self.refine, self.refine_top, leader)
+        found, tried = _best_candidate(ranked, self.scoring, self.refine, self.refine_top, leader,
+                                       self.stopping.refine_below)
         index = job.index
         if found is not None and (index not in self.best or found.rank_key < self.best[index].rank_key):
             self.best[index] = found
+            self.tried.discard(index)
+            if tried:
+                self.tried.add(index)
         exact = sum(not c.rank_key[0] and c.rms_rel <= self.stopping.tolerance for c in self.best.values())
         return exact < self.stopping.exact_needed
+
+    def finish(self) -> None:
+        """The final leader refined (the ``refine_top`` best of its topology's last fit are not
+        kept, so the leader alone) when it has not been; the better one kept."""
+        if self.refine is None or not self.best:
+            return
+        index = min(self.best, key=lambda i: self.best[i].rank_key)
+        if index in self.tried:
+            return
+        refined = _refined([self.best[index]], self.scoring, self.refine)
+        self.best[index] = min([self.best[index], *refined], key=lambda c: c.rank_key)

@@ -29,10 +29,12 @@ if TYPE_CHECKING:
 
 __all__ = ["TASK_COST", "FitJob", "FitTask", "Scorer", "job_cost", "tasks_of", "run_task", "consume_in_order"]
 
-TASK_COST = 1024
+TASK_COST = 512
 """Node-starts (starts, times crank directions, times the topology's nodes) per task of the pool
-(:func:`tasks_of`): at K = 8 that is 4 fits of 16 starts, 2-5 s on one core of the development
-machine (shared), at K = 4 about 16 fits of as many starts."""
+(:func:`tasks_of`): at K = 8 that is 2 fits of 16 starts, about 1 s on a quiet core and 3-6 s
+on a core of the development machine shared with ten other processes; at K = 4 about 8 fits of
+as many starts. Coarser tasks overshoot the engine's wall-clock budget by more (it is checked
+after each task), finer ones cost more scheduling (``docs/scaling.md``)."""
 
 
 class Scorer(Protocol):
