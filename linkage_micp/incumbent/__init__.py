@@ -57,7 +57,8 @@ parametrization), :mod:`~linkage_micp.incumbent.problem` (parameters, forward ki
 with derivatives, residuals), :mod:`~linkage_micp.incumbent.starts` (random and aligned starts,
 pinned nodes), :mod:`~linkage_micp.incumbent.least_squares` (Levenberg-Marquardt, :func:`hinge`),
 :mod:`~linkage_micp.incumbent.fit` (:class:`FitSetup`, :func:`fit_topology`),
-:mod:`~linkage_micp.incumbent.halving` (the start schedule) and
+:mod:`~linkage_micp.incumbent.halving` (the start schedule), :mod:`~linkage_micp.incumbent.pool`
+(each round's fits as tasks on a :class:`~linkage_micp.runner.Runner`, taken in order) and
 :mod:`~linkage_micp.incumbent.engine` (:func:`find_incumbents`); every formula of the mechanism
 is :mod:`linkage_micp.kinematics.core`'s.
 """

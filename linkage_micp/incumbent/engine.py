@@ -56,7 +56,7 @@ def default_work(max_nodes: int, n_starts: int = 8, directions: int = 2) -> int:
     """The default work budget of :func:`find_incumbents` for topologies of up to ``max_nodes``
     nodes: :data:`DEFAULT_WORK` up to K = 6; beyond, :data:`DEEP_ROUNDS` rounds of successive
     halving (each costs about one round 0: half the topologies, twice the starts), so that every
-    one of the 291 topologies of K = 7 (2,136 of K = 8) is started at least once; the wall-clock
+    one of the 291 topologies of up to 7 nodes (2,136 of up to 8) is started at least once; the wall-clock
     budget usually stops a K = 8 search first."""
     if max_nodes <= 6:
         return DEFAULT_WORK
