@@ -25,6 +25,7 @@ from ..anchor_bounds import interval_fit
 from ..kinematics import crank_angles, dyad
 from ..linkage import FIXED, MOTOR, MOVABLE, Linkage, Motor, Node
 from ..topology import Topology
+from .centred import assembles, centre_jacobian, convex_lower_bound, interval_jacobian, remainder_radius
 from .enclosure import dyad_disk, dyad_set, fixed_disk, motor_disk, nearest_distance, outside_box
 
 __all__ = ["Layout", "Task", "TaskResult", "box_bounds", "evaluate", "run_task"]
@@ -114,6 +115,7 @@ class Task:
     max_boxes: int
     deadline: float | None
     seed: int = 0
+    centred: bool = True
 
 
 @dataclass(frozen=True)
@@ -129,15 +131,40 @@ class TaskResult:
     complete: bool
 
 
-def box_bounds(task: Task, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def box_bounds(task: Task, lo: np.ndarray, hi: np.ndarray, threshold: float = math.inf) -> np.ndarray:
     """``sum_d dist(q_d, S_d)^2`` for boxes ``lo``, ``hi`` ``(n, p)`` (inf: no linkage of the
-    class in the box)."""
-    with np.errstate(invalid="ignore"):     # NaN marks circles that do not meet
-        return _propagate(task, lo, hi)
+    class in the box), raised by the centred bound (:mod:`.centred`) on the boxes whose
+    enclosure bound is below ``threshold`` (the others are pruned already)."""
+    with np.errstate(invalid="ignore", divide="ignore"):     # NaN marks circles that do not meet
+        return _propagate(task, lo, hi, threshold)
 
 
-def _propagate(task: Task, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """:func:`box_bounds`: every node's disks in the topology's order, then the end effector's bound."""
+def _propagate(task: Task, lo: np.ndarray, hi: np.ndarray, threshold: float) -> np.ndarray:
+    """:func:`box_bounds`: the enclosures' bound, and the centred bound where it is tighter. The
+    centred bound's disks drop the ``min_sin`` half-plane: the mean-value theorem needs
+    enclosures of every linkage of the box, not only of those in the class."""
+    t = task.topology
+    disks, enclosure, empty = _enclosures(task, lo, hi, task.min_sin)
+    (c1, rho1), (c2, rho2) = disks[t.parents[-1][0]], disks[t.parents[-1][1]]
+    s = Layout(t).start[-1]
+    dist = nearest_distance(enclosure, task.target)
+    bound = np.maximum.reduce([(dist**2).sum(-1), _length_fit(task.target, c1, rho1, lo[:, s], hi[:, s]),
+                               _length_fit(task.target, c2, rho2, lo[:, s + 1], hi[:, s + 1])])
+    rows = np.flatnonzero(~empty & (bound < threshold))
+    if task.centred and len(rows):
+        lo, hi = lo[rows], hi[rows]
+        if task.min_sin > 0:
+            disks, enclosure, _ = _enclosures(task, lo, hi, 0.0)
+        else:
+            disks = [(c[rows], rho[rows]) for c, rho in disks]
+            enclosure = {key: value[rows] for key, value in enclosure.items()}
+        bound[rows] = np.maximum(bound[rows], _centred(task, lo, hi, [*disks, dyad_disk(enclosure)]))
+    return np.where(empty, np.inf, bound)
+
+
+def _enclosures(task: Task, lo: np.ndarray, hi: np.ndarray, min_sin: float) -> tuple[list, dict, np.ndarray]:
+    """Every node's disks but the end effector's in the topology's order (:mod:`.enclosure`),
+    the end effector's set ``S``, and which boxes hold no linkage of the class."""
     layout, t = Layout(task.topology), task.topology
     angles = task.direction * crank_angles(len(task.target))
     sign = dict(zip(layout.movable, task.orientations))
@@ -152,17 +179,33 @@ def _propagate(task: Task, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         else:
             (c1, rho1), (c2, rho2) = disks[t.parents[i][0]], disks[t.parents[i][1]]
             enclosure = dyad_set(c1, rho1, c2, rho2, (lo[:, s], hi[:, s]), (lo[:, s + 1], hi[:, s + 1]),
-                                 sign[i], task.min_sin)
+                                 sign[i], min_sin)
             if i == t.end_effector:
-                dist = nearest_distance(enclosure, task.target)
-                bound = np.maximum.reduce([(dist**2).sum(-1), _length_fit(task.target, c1, rho1, lo[:, s], hi[:, s]),
-                                           _length_fit(task.target, c2, rho2, lo[:, s + 1], hi[:, s + 1])])
-                return np.where(empty, np.inf, bound)
+                return disks, enclosure, empty
             centre, radius = dyad_disk(enclosure)
         bad = ~np.isfinite(radius)
         empty |= bad.any(-1) | outside_box(np.where(bad[..., None], 0.0, centre), np.where(bad, np.inf, radius), task.box)
         disks.append((np.where(bad[..., None], 0.0, centre), np.where(bad, 0.0, radius)))
     raise AssertionError("the end effector is a movable node")  # validate_topology guarantees it
+
+
+def _centred(task: Task, lo: np.ndarray, hi: np.ndarray, disks: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """The centred bound (:mod:`.centred`) of the boxes whose dyads are all certified, 0 elsewhere;
+    ``disks``: every node's enclosing disks over the boxes, the end effector's last."""
+    layout, angles = Layout(task.topology), crank_angles(len(task.target))
+    out = np.zeros(len(lo))
+    rows = np.flatnonzero(np.isfinite(disks[-1][1]).all(-1) & assembles(layout, lo, hi, disks))
+    if not len(rows):
+        return out
+    lo, hi, disks = lo[rows], hi[rows], [(c[rows], rho[rows]) for c, rho in disks]
+    centre, half = (lo + hi) / 2, (hi - lo) / 2
+    positions, jacobians = centre_jacobian(layout, task.direction, task.orientations, angles, centre)
+    enclosure, ok = interval_jacobian(layout, task.direction, angles, lo, hi, disks, positions)
+    if not ok.any():
+        return out
+    jac, radius = jacobians[-1][ok], remainder_radius((enclosure[0][ok], enclosure[1][ok]), jacobians[-1][ok], half[ok])
+    out[rows[ok]] = convex_lower_bound(positions[-1][ok] - task.target, jac, radius, half[ok])
+    return out
 
 
 def _length_fit(q: np.ndarray, centre: np.ndarray, rho: np.ndarray, l_lo: np.ndarray, l_hi: np.ndarray) -> np.ndarray:
@@ -255,7 +298,7 @@ def run_task(task: Task) -> TaskResult:
         open_lo, open_hi, open_floor = lo[rest], hi[rest], floor[rest]
         lo, hi = lo[pick], hi[pick]
         boxes += len(lo)
-        bound = np.maximum(floor[pick], box_bounds(task, lo, hi))
+        bound = np.maximum(floor[pick], box_bounds(task, lo, hi, _threshold(task, upper)))
         upper, best = _attained(task, (lo + hi) / 2, upper, best)
         keep = bound < _threshold(task, upper)
         lo, hi, bound = lo[keep], hi[keep], bound[keep]

@@ -28,6 +28,7 @@ from .options import SynthesisSettings
 from .ranking import best_valid, distinct_valid, global_bound, topology_form
 
 if TYPE_CHECKING:
+    from ..bounds import ClassBound
     from ..constraints import DesignConstraint
     from ..display import InlineAnimation
 
@@ -153,15 +154,36 @@ class Certificate:
     bound: float | None
     status: str | None
     gap: float
+    class_bound: ClassBound | None = None
+    """A proven bound of the exact problem over a class of small linkages
+    (:func:`~linkage_micp.bounds.class_bound`), when one was computed."""
 
     @property
     def statement(self) -> str:
         """The certificate in words (:attr:`SynthesisResult.bound_statement`)."""
         if self.bound is None or self.micp_class is None:
-            return "no MICP bound (the MICP was not solved or returned no bound)"
-        exact = "exact untimed problem" if self.micp_class.timing == "free" else "exact problem"
-        return ("lower bound on sum_sq (normalized units: target box centred, larger side 1) + "
-                f"{self.micp_class.text()}; a bound of the relaxation, so also of the {exact} over that class")
+            text = "no MICP bound (the MICP was not solved or returned no bound)"
+        else:
+            exact = "exact untimed problem" if self.micp_class.timing == "free" else "exact problem"
+            text = ("lower bound on sum_sq (normalized units: target box centred, larger side 1) + "
+                    f"{self.micp_class.text()}; a bound of the relaxation, so also of the {exact} over that class")
+        return text if self.class_bound is None else f"{text}; {self.class_statement}"
+
+    @property
+    def class_statement(self) -> str | None:
+        """The class bound in words and numbers: "no linkage with at most k nodes in this class
+        traces the target with error below X" (None without a class bound)."""
+        c = self.class_bound
+        if c is None:
+            return None
+        s = c.statement
+        who = f"at most {s.max_nodes} nodes" if s.max_nodes is not None else f"one of {s.topologies} topologies"
+        done = "search complete" if c.complete else "search stopped early: the bound is the open boxes' minimum"
+        return (f"no linkage with {who} (either crank sense, every node within [-{s.box:g}, {s.box:g}]^2 at the "
+                f"{s.samples} samples, crank and rods >= {s.min_length:g}, transmission angles with |sin| >= "
+                f"{s.min_sin:.4g}; normalized units) traces the target with sum_sq below {c.lower_bound:.6g} "
+                f"(rms_rel {c.lower_bound_rms_rel:.4g}); best met: rms_rel {c.best_rms_rel:.4g}; {c.boxes} boxes, "
+                f"{c.seconds:.1f} s, {done}")
 
 
 @dataclass
@@ -190,6 +212,8 @@ class SynthesisResult:
     sampled: np.ndarray | None = None
     """The samples the fits, the MICP and (under free timing) verification used; None: every
     ``sample_stride``-th row of :attr:`target`."""
+    class_bound: ClassBound | None = None
+    """The class bound computed for the run (:func:`~linkage_micp.bounds.class_bound`), or None."""
 
     @property
     def timing(self) -> str:
@@ -262,7 +286,8 @@ class SynthesisResult:
     @property
     def certificate(self) -> Certificate:
         """What the MICP proved: its class, :attr:`bound`, the first round's status, :attr:`gap`."""
-        return Certificate(self.micp_class, self.bound, self.rounds[0].status if self.rounds else None, self.gap)
+        return Certificate(self.micp_class, self.bound, self.rounds[0].status if self.rounds else None, self.gap,
+                           self.class_bound)
 
     @property
     def bound_statement(self) -> str:
@@ -289,6 +314,7 @@ class SynthesisResult:
             "bound": num(self.bound),
             "gap": num(self.gap),
             "bound_statement": self.bound_statement,
+            "class_bound": None if self.class_bound is None else self.class_bound.to_dict(),
             "settings": self.settings_record(),
             "stage_times": self.stage_times,
             "micp_rounds": [r.to_dict() for r in self.rounds],
