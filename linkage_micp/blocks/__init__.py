@@ -34,6 +34,7 @@ proven error bounds of an end effector hung from a fixed node or the motor node,
 
 from .anchor import EndEffectorAnchorCuts
 from .base import BuildRecord, LibraryBlockData
+from .class_cuts import ClassBoundCuts
 from .connectivity import Connectivity
 from .crank_order import CrankOrder
 from .distance import RodVectors
@@ -55,5 +56,5 @@ __all__ = [
     "SectorCone", "guaranteed_angle_range",
     "NodeState", "Connectivity", "InfluenceFlow", "MotorFlow", "RodVectors", "Equidistance",
     "MinLength", "CrankRotation", "TrajectoryObjective", "RodLengthSectors", "EndEffectorAnchorCuts",
-    "CrankOrder", "Mechanism", "Start", "LibraryBlockData", "BuildRecord",
+    "ClassBoundCuts", "CrankOrder", "Mechanism", "Start", "LibraryBlockData", "BuildRecord",
 ]

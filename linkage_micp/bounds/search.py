@@ -36,6 +36,11 @@ STARTS = 2
 """Random linkages polished at the start of a task (:func:`_seeded`)."""
 MAX_OPEN = 400_000
 """Open boxes beyond which the search goes depth first (bounds the memory)."""
+CENTRED_RADIUS = 0.1
+"""The centred bound is tried on a box only while every node's enclosing disk is narrower than
+this (normalized units): on wider boxes its remainder exceeds the enclosures (measured on the
+four-bar of ``compact_five_node``: the remainder equals the end effector's disk radius near 0.05
+and is 1.4 times it at 0.15), and it costs several times their time."""
 
 
 @dataclass(frozen=True)
@@ -150,7 +155,7 @@ def _propagate(task: Task, lo: np.ndarray, hi: np.ndarray, threshold: float) -> 
     dist = nearest_distance(enclosure, task.target)
     bound = np.maximum.reduce([(dist**2).sum(-1), _length_fit(task.target, c1, rho1, lo[:, s], hi[:, s]),
                                _length_fit(task.target, c2, rho2, lo[:, s + 1], hi[:, s + 1])])
-    rows = np.flatnonzero(~empty & (bound < threshold))
+    rows = np.flatnonzero(~empty & (bound < threshold) & (_widest_disk(disks) < CENTRED_RADIUS))
     if task.centred and len(rows):
         lo, hi = lo[rows], hi[rows]
         if task.min_sin > 0:
@@ -187,6 +192,11 @@ def _enclosures(task: Task, lo: np.ndarray, hi: np.ndarray, min_sin: float) -> t
         empty |= bad.any(-1) | outside_box(np.where(bad[..., None], 0.0, centre), np.where(bad, np.inf, radius), task.box)
         disks.append((np.where(bad[..., None], 0.0, centre), np.where(bad, 0.0, radius)))
     raise AssertionError("the end effector is a movable node")  # validate_topology guarantees it
+
+
+def _widest_disk(disks: list) -> np.ndarray:
+    """The radius ``(n,)`` of the widest of the nodes' disks over the samples."""
+    return np.maximum.reduce([rho.max(-1) for _, rho in disks])
 
 
 def _centred(task: Task, lo: np.ndarray, hi: np.ndarray, disks: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
