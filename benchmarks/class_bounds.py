@@ -7,9 +7,16 @@ cutoff ``w = 1e-4``; the class K <= 4 with 5 degree transmission angles on the s
 the gallery's heart and ellipse. Prints one JSON line per run and writes them all to
 ``benchmarks/results/class_bounds/full.{md,json}`` (``full_seconds<S>`` for another time per run).
 
+``--cell`` measures the box bound itself, the enclosures alone against the enclosures with the
+centred (mean-value) bound (:mod:`linkage_micp.bounds.centred`): one subtree, a cell of
+``2 * fraction`` of every parameter range around the best four-bar of ``compact_five_node``
+(T = 10, 5 degree angles) that local fits from random four-bars reach, searched to the same
+budget of boxes (``results/class_bounds/cell.{md,json}``).
+
 Usage::
 
     python benchmarks/class_bounds.py [SECONDS per run, default 120]
+    python benchmarks/class_bounds.py --cell [BOXES per run, default 30000]
 """
 
 from __future__ import annotations
@@ -17,9 +24,14 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
+from dataclasses import replace
+
+import numpy as np
 
 from _common import TARGETS, command, finish_machine, machine, machine_line, option_suffix, table, write_results
 from linkage_micp.bounds import class_bound
+from linkage_micp.bounds.search import Layout, Task, _polish, evaluate, run_task
 from linkage_micp.enumeration import enumerate_topologies
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import compact_five_node
@@ -29,7 +41,43 @@ from linkage_micp.target import load_target, normalize
 COLUMNS = ("lower_bound", "lower_bound_rms_rel", "best_sum_sq", "best_rms_rel", "complete", "boxes", "seconds")
 
 
+def _best_four_bar(q: np.ndarray, min_sin: float) -> tuple[Task, np.ndarray]:
+    """The whole four-bar subtree (direction +1, orientations drawn with seed 11, as the tests'
+    cell) and the best of 40 local fits from random members of it."""
+    rng = np.random.default_rng(11)
+    topology = enumerate_topologies(4)[0]
+    lo, hi = Layout(topology).initial_box(1.5, 0.1)
+    task = Task(topology, int(rng.choice((1, -1))), tuple(int(v) for v in rng.choice((1, -1), 2)), lo, hi, q, 1.5,
+                min_sin, math.inf, 0.1, 1e-12, 0, None)
+    x = lo + rng.random((40_000, len(lo))) * (hi - lo)
+    fits = [_polish(task, start) for start in x[np.isfinite(evaluate(task, x))][:40]]
+    return task, min(fits, key=lambda pair: pair[0])[1]
+
+
+def cell(argv: list[str]) -> None:
+    boxes = int(argv[0]) if argv else 30_000
+    q = normalize(simulate(compact_five_node(), 10).end_effector_path)[0]
+    task, best = _best_four_bar(q, math.sin(math.radians(5)))
+    info, rows = machine(), []
+    for fraction in (0.001, 0.003):
+        half = fraction * (task.hi - task.lo)
+        for centred in (False, True):
+            started = time.time()
+            result = run_task(replace(task, lo=best - half, hi=best + half, max_boxes=boxes, centred=centred))
+            rows.append({"cell_fraction": fraction, "bound": "enclosures + centred" if centred else "enclosures",
+                         "lower": result.lower, "upper": result.upper, "boxes": result.boxes,
+                         "complete": result.complete, "seconds": time.time() - started})
+            print(json.dumps(rows[-1]), flush=True)
+    info = finish_machine(info)
+    lines = [f"# Box bounds on a four-bar cell of compact_five_node ({boxes} boxes per run)", "", machine_line(info),
+             "", f"Command: `{command('class_bounds.py', ['--cell', *argv])}`", "",
+             *table(list(rows[0]), [list(r.values()) for r in rows])]
+    write_results("class_bounds", "cell" + option_suffix(boxes=(boxes, 30_000)), lines, {"machine": info, "rows": rows})
+
+
 def main(argv: list[str]) -> None:
+    if argv[:1] == ["--cell"]:
+        return cell(argv[1:])
     limit = float(argv[0]) if argv else 120.0
     five = simulate(compact_five_node(), 10).end_effector_path
     options = size_micp_options(normalize(five)[1], compact_five_node(), max_nodes=5)

@@ -74,3 +74,16 @@ def test_bad_bounds_say_what_to_give():
         _model({2: 0.1})
     with pytest.raises(OptionsError, match="bounds"):
         _model({})
+
+
+def test_a_class_bound_gives_the_cuts_their_bounds_by_size():
+    from linkage_micp.bounds import ClassBound, ClassStatement, TopologyBound
+    from linkage_micp.enumeration import topologies_up_to
+
+    rows = tuple(TopologyBound(t, "circle", 0.3 if t.size == 3 else 0.02 + 0.01 * i, 1.0, 10, True)
+                 for i, t in enumerate(topologies_up_to(4)))
+    bound = ClassBound(ClassStatement(4, len(rows), 10, 1.5, 0.1, 0.0), 0.02, 1.0, None, 10, 1.0, True, rows)
+    sizes = bound.by_size()
+    assert sizes[3] == 0.3 and sizes[4] == min(r.lower for r in rows)
+    m = _model(sizes)
+    assert not _violated(m, sizes[4], 4) and _violated(m, sizes[4] * 0.99, 4)

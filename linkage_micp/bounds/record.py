@@ -92,6 +92,14 @@ class ClassBound:
     def best_rms_rel(self) -> float:
         return rms_rel(self.best_sum_sq, self.statement.samples)
 
+    def by_size(self) -> dict[int, float]:
+        """``{k: bound}`` for every node count ``k`` of the rows: the smallest row bound of at
+        most ``k`` nodes, the proven bound of every linkage of at most ``k`` nodes of the class
+        (the ``bounds`` of :class:`~linkage_micp.blocks.class_cuts.ClassBoundCuts`). Sizes hold
+        only when all their topologies are rows: pass ``max_nodes`` to :func:`class_bound`."""
+        sizes = sorted({row.topology.size for row in self.rows})
+        return {k: min(row.lower for row in self.rows if row.topology.size <= k) for k in sizes}
+
     def to_dict(self) -> dict[str, Any]:
         samples = self.statement.samples
         return {"format": "linkage-micp-bound/1", "class": self.statement.to_dict(),
