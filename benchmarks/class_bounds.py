@@ -47,17 +47,18 @@ def _best_four_bar(q: np.ndarray, min_sin: float) -> tuple[Task, np.ndarray]:
     rng = np.random.default_rng(11)
     topology = enumerate_topologies(4)[0]
     lo, hi = Layout(topology).initial_box(1.5, 0.1)
-    task = Task(topology, int(rng.choice((1, -1))), tuple(int(v) for v in rng.choice((1, -1), 2)), lo, hi, q, 1.5,
-                min_sin, math.inf, 0.1, 1e-12, 0, None)
-    x = lo + rng.random((40_000, len(lo))) * (hi - lo)
+    orientations = tuple(int(v) for v in rng.choice((1, -1), 2))
+    task = Task(topology, int(rng.choice((1, -1))), orientations, lo, hi, q, 1.5, min_sin, math.inf, 0.1, 1e-12, 0,
+                None)
+    x = lo + rng.random((200_000, len(lo))) * (hi - lo)
     fits = [_polish(task, start) for start in x[np.isfinite(evaluate(task, x))][:40]]
-    return task, min(fits, key=lambda pair: pair[0])[1]
+    return task, min(fits, key=lambda pair: pair[0])
 
 
 def cell(argv: list[str]) -> None:
     boxes = int(argv[0]) if argv else 30_000
     q = normalize(simulate(compact_five_node(), 10).end_effector_path)[0]
-    task, best = _best_four_bar(q, math.sin(math.radians(5)))
+    task, (fit, best) = _best_four_bar(q, math.sin(math.radians(5)))
     info, rows = machine(), []
     for fraction in (0.001, 0.003):
         half = fraction * (task.hi - task.lo)
@@ -70,9 +71,10 @@ def cell(argv: list[str]) -> None:
             print(json.dumps(rows[-1]), flush=True)
     info = finish_machine(info)
     lines = [f"# Box bounds on a four-bar cell of compact_five_node ({boxes} boxes per run)", "", machine_line(info),
-             "", f"Command: `{command('class_bounds.py', ['--cell', *argv])}`", "",
+             "", f"Cell centre: the best local four-bar fit met, sum_sq {fit:.6g} (normalized); rel_tol 0.1.", "", f"Command: `{command('class_bounds.py', ['--cell', *argv])}`", "",
              *table(list(rows[0]), [list(r.values()) for r in rows])]
-    write_results("class_bounds", "cell" + option_suffix(boxes=(boxes, 30_000)), lines, {"machine": info, "rows": rows})
+    write_results("class_bounds", "cell" + option_suffix(boxes=(boxes, 30_000)), lines,
+                  {"machine": info, "centre_sum_sq": fit, "rows": rows})
 
 
 def main(argv: list[str]) -> None:

@@ -10,7 +10,9 @@ movable node with ``|sin| >= min_sin`` at the samples (:class:`~.record.ClassSta
 * Every other topology is searched by spatial branch-and-bound over its continuous parameters
   (:mod:`.search`), with the end effector's enclosures propagated dyad by dyad
   (:mod:`.enclosure`): a box is pruned when the sum over the samples of the squared distance
-  from each sample to its enclosure reaches the cutoff.
+  from each sample to its enclosure reaches the cutoff. On narrow boxes the centred
+  (mean-value) bound of :mod:`.centred` (an affine end effector with a remainder that shrinks
+  with the square of the box's width) raises it where it is tighter.
 
 The search splits into independent subtrees (:class:`~.search.Task`: topology x crank direction
 x orientations x crank-phase cell). They run in waves of :data:`WAVE` tasks, serially or on a
