@@ -31,7 +31,8 @@ from .fit import Fit, fit_topology
 from .halving import successive_halving
 from .pool import FitJob, FitTask, consume_in_order, tasks_of
 
-__all__ = ["DEFAULT_WORK", "DEEP_ROUNDS", "REFINE_BELOW", "Candidate", "default_work", "find_incumbents"]
+__all__ = ["DEFAULT_WORK", "DEEP_ROUNDS", "REFINE_BELOW", "Candidate", "default_refine_below", "default_work",
+           "find_incumbents"]
 
 DEFAULT_WORK = 1200
 """Default work budget of :func:`find_incumbents`: starts fitted to convergence, summed over its
@@ -42,10 +43,13 @@ its 65 topologies and a little of the next. On the 2 cores of the development ma
 much at the same work); an exact fit stops the search far sooner."""
 
 REFINE_BELOW = 1e-3
-"""rms_rel within which :func:`find_incumbents` refines a new leader during the search (where
-exact refinement may finish a fit the least squares left close); the final leader is refined
-in any case. Refining every new leader cost most of the engine's time on hidden 7-node targets
-(each Ipopt run takes seconds, while the workers wait for the results to be taken in order)."""
+"""rms_rel within which :func:`find_incumbents` refines a new leader during a search beyond
+K = 6 (where exact refinement may finish a fit the least squares left close); the final leader
+is refined in any case. Refining every new leader cost most of the engine's time on hidden
+7-node targets (each Ipopt run takes seconds, while the workers wait for the results to be taken
+in order). Up to K = 6 every new leader is refined (:func:`default_refine_below`): there the
+refinement under the design constraints and the minimum angle is what ranks shape targets'
+candidates, and the search is short."""
 
 DEEP_ROUNDS = 3
 """Rounds of successive halving the default budget pays for beyond K = 6 (:func:`default_work`):
@@ -167,6 +171,13 @@ def _best_candidate(
     return min(out, key=lambda c: c.rank_key, default=None), tried
 
 
+def default_refine_below(max_nodes: int) -> float:
+    """The default ``refine_below`` of :func:`find_incumbents`: every new leader is refined up
+    to K = 6 (``inf``), only those within :data:`REFINE_BELOW` beyond, as :func:`default_work`
+    switches to its deep search."""
+    return math.inf if max_nodes <= 6 else REFINE_BELOW
+
+
 def find_incumbents(
     target_unit: ArrayLike,
     max_nodes: int,
@@ -185,7 +196,7 @@ def find_incumbents(
     admit: Callable[[Topology], bool] | None = None,
     exact_needed: int = 1,
     required_sin: float = 0.0,
-    refine_below: float = REFINE_BELOW,
+    refine_below: float | None = None,
     timing: str = "timed",
     closed: bool = True,
     runner: Runner | None = None,
@@ -205,7 +216,7 @@ def find_incumbents(
     ``functools.partial(linkage_micp.refine.refine, min_transmission_angle=...)``, any callable
     returning an object with ``linkage`` and ``success`` — is applied to the ``refine_top`` best
     when the best of them beats every candidate found so far and is within ``refine_below``
-    (rms_rel) of the target, and once more to the final leader when it was not refined
+    (rms_rel; None: :func:`default_refine_below`) of the target, and once more to the final leader when it was not refined
     (unsuccessful results and library errors, e.g. a failed solver, are skipped). ``admit(topology)``, when given, selects the
     topologies to fit (e.g. :func:`linkage_micp.constraints.admits` of design constraints).
     ``required_sin``: candidates whose dense-cycle ``|sin|`` falls below it (the minimum
@@ -241,6 +252,7 @@ def find_incumbents(
             f"exact_needed and work >= 1 and refine_top >= 0, got {time_budget!r}, {rounds!r}, {n_starts!r}, "
             f"{keep!r}, {max_starts!r}, {evaluate!r}, {exact_needed!r}, {work!r}, {refine_top!r}"
         )
+    refine_below = default_refine_below(max_nodes) if refine_below is None else refine_below
     scoring = _Scoring(target, timing, closed, time.perf_counter(), required_sin)
     topologies = [t for t in topologies_up_to(max_nodes) if admit is None or admit(t)]
     search = _Search(topologies, scoring, seed, evaluate, dict(fit_options, timing=timing, closed=closed),
