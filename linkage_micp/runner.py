@@ -27,7 +27,7 @@ import importlib.util
 import os
 import uuid
 import warnings
-from collections.abc import Callable, Hashable, Iterator, Mapping
+from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any, TypeVar
@@ -45,6 +45,17 @@ ResultCallback = Callable[[Any, Any], None]
 
 CONNECT_TIMEOUT = "20s"
 """How long :class:`Runner` waits for a running scheduler to answer."""
+
+LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
+    "distributed.scheduler.worker-saturation": 1.0,
+    "distributed.worker.profile.enabled": False,
+}
+"""Dask settings of the local cluster, for tasks of seconds to minutes on single-threaded
+workers. ``worker-saturation`` 1.0: the scheduler hands a worker its next task when it finishes
+one (Dask's default 1.1 gives each one-thread worker two at once, so at the end of a sweep one
+worker can hold a queued run while the other idles). The statistical profiler (a stack sample
+of the running task every 10 ms) is off: nothing reads it. A running scheduler's workers keep
+their own settings (``docs/scaling.md`` shows how to start them with these)."""
 
 
 def dask_available() -> bool:
@@ -130,10 +141,12 @@ class Runner:
         """A ``distributed.Client``: of a new local cluster, or of the running scheduler."""
         import logging
 
+        import dask
         from distributed import Client, LocalCluster
 
         if self.scheduler is None:
-            with warnings.catch_warnings():   # a busy dashboard port: another is taken, describe() names it
+            with warnings.catch_warnings(), dask.config.set(LOCAL_CLUSTER_CONFIG):
+                # a busy dashboard port: another is taken, describe() names it
                 warnings.filterwarnings("ignore", message="Port .* is already in use")
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
                                              silence_logs=logging.ERROR)
@@ -149,11 +162,15 @@ class Runner:
             raise OptionsError(f"no Dask scheduler answers at {self.scheduler!r} ({exc}); start one with "
                                "`dask scheduler` (and `dask worker ADDRESS`) or fix the address") from None
 
-    def map(self, fn: Callable[[T], R], tasks: Mapping[K, T],
-            progress: ResultCallback | None = None) -> Iterator[tuple[K, R]]:
+    def map(self, fn: Callable[[T], R], tasks: Mapping[K, T], progress: ResultCallback | None = None,
+            cost: Callable[[T], float] | None = None) -> Iterator[tuple[K, R]]:
         """``(key, fn(task))`` for every item of ``tasks``, in completion order (task order when
         serial); ``progress(key, result)`` after each. An exception raised by ``fn`` is raised
-        here (the other tasks are cancelled): a task that may fail should return its failure."""
+        here (the other tasks are cancelled): a task that may fail should return its failure.
+
+        ``cost(task)``, when given, estimates a task's length (any unit): on a cluster the
+        costliest start first (ties in task order), so that a long task does not start last and
+        leave the other workers idle at the end. It changes only the order tasks start in."""
         if not self.parallel:
             for key, task in tasks.items():
                 result = fn(task)
@@ -163,17 +180,21 @@ class Runner:
             return
         if self._client is None:
             raise OptionsError("Runner.map on a cluster needs the runner entered: use `with Runner(...) as runner:`")
-        yield from self._map_dask(fn, tasks, progress)
+        yield from self._map_dask(fn, tasks, progress, cost)
 
-    def _map_dask(self, fn: Callable[[T], R], tasks: Mapping[K, T],
-                  progress: ResultCallback | None) -> Iterator[tuple[K, R]]:
+    def _map_dask(self, fn: Callable[[T], R], tasks: Mapping[K, T], progress: ResultCallback | None,
+                  cost: Callable[[T], float] | None) -> Iterator[tuple[K, R]]:
         """:meth:`map` on the cluster: one future per task, gathered as they complete."""
         from distributed import as_completed
 
         batch = uuid.uuid4().hex[:8]
         keys = list(tasks)
         names = [f"{getattr(fn, '__name__', 'task')}-{batch}-{i}" for i in range(len(keys))]
-        futures = self._client.map(fn, [tasks[k] for k in keys], key=names, pure=False)
+        if cost is None:
+            futures = self._client.map(fn, [tasks[k] for k in keys], key=names, pure=False)
+        else:
+            futures = [self._client.submit(fn, tasks[k], key=name, pure=False, priority=rank)
+                       for k, name, rank in zip(keys, names, start_ranks([cost(tasks[k]) for k in keys]))]
         owner = {future.key: key for future, key in zip(futures, keys)}
         try:
             for future in as_completed(futures):
@@ -186,8 +207,19 @@ class Runner:
         finally:
             self._client.cancel(futures)
 
-    def map_ordered(self, fn: Callable[[T], R], tasks: Mapping[K, T],
-                    progress: ResultCallback | None = None) -> list[tuple[K, R]]:
+    def map_ordered(self, fn: Callable[[T], R], tasks: Mapping[K, T], progress: ResultCallback | None = None,
+                    cost: Callable[[T], float] | None = None) -> list[tuple[K, R]]:
         """:meth:`map`, returned as a list in the order of ``tasks`` once every task is done."""
-        done = dict(self.map(fn, tasks, progress))
+        done = dict(self.map(fn, tasks, progress, cost))
         return [(key, done[key]) for key in tasks]
+
+
+def start_ranks(costs: Sequence[float]) -> list[int]:
+    """Dask priorities (higher starts first) that start the costliest task first, ties in the
+    given order: the longest-processing-time-first rule, which on ``m`` workers ends within
+    ``4/3`` of the shortest possible finish (Graham, 1969)."""
+    order = sorted(range(len(costs)), key=lambda i: (-costs[i], i))
+    ranks = [0] * len(costs)
+    for position, i in enumerate(order):
+        ranks[i] = len(costs) - position
+    return ranks

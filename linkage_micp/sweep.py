@@ -45,6 +45,11 @@ from .errors import OptionsError
 from .outputs import atomic_path
 from .target import check_target, load_target
 
+try:
+    import resource
+except ImportError:   # Windows
+    resource = None
+
 __all__ = ["sweep", "SweepResult", "SweepRun", "load_grid", "settings_name", "run_one", "SETTINGS", "COLUMNS",
            "FINISHED"]
 
@@ -58,8 +63,11 @@ SETTINGS: dict[str, tuple[type, ...]] = {
 ``min_angle`` (degrees) for ``min_transmission_angle`` (radians); plus ``name``."""
 
 COLUMNS = ("target", "settings", "status", "nodes", "rms_rel", "min_transmission_angle_deg", "bound", "gap",
-           "wall_time", "message")
-"""The columns of ``summary.csv``, one row per run. ``status``: ``ok`` (a verified linkage),
+           "wall_time", "cpu_time", "message")
+"""The columns of ``summary.csv``, one row per run. ``wall_time`` and ``cpu_time`` are the run's
+seconds (synthesis and files); ``cpu_time`` counts the thread that ran it and its solver
+processes, so on a loaded machine it stays near what the run costs while ``wall_time`` grows.
+``status``: ``ok`` (a verified linkage),
 ``no_linkage`` (none verified within the time limit), ``infeasible`` (the design constraints
 proven infeasible) or ``failed`` (the run raised; ``message`` says what)."""
 
@@ -184,7 +192,7 @@ def run_one(run: SweepRun) -> dict[str, Any]:
     function of :func:`sweep`: it never raises, a failure is returned as a row)."""
     from .synthesis import synthesize
 
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), _cpu_seconds()
     try:
         result = synthesize(run.points, **synthesize_keywords(run.options))
         result.save(run.folder)
@@ -192,12 +200,23 @@ def run_one(run: SweepRun) -> dict[str, Any]:
         outcome = {**_empty_row(), "status": "failed", "message": " ".join(f"{type(exc).__name__}: {exc}".split())}
     else:
         outcome = _result_row(result)
-    row = {"target": run.target, "settings": run.settings, **outcome, "wall_time": time.perf_counter() - started}
+    row = {"target": run.target, "settings": run.settings, **outcome, "wall_time": time.perf_counter() - started,
+           "cpu_time": _cpu_seconds() - cpu}
     row = {key: row[key] for key in COLUMNS}
     if row["status"] != "failed":
         with atomic_path(Path(run.folder) / FINISHED) as partial:   # readers see the whole marker or none
             partial.write_text(json.dumps({**row, "options": dict(run.options)}, indent=1) + "\n")
     return row
+
+
+def _cpu_seconds() -> float:
+    """CPU seconds of the calling thread plus those of this process's finished children (the
+    MICP's solver processes): a run's own work, whatever else the process (a Dask worker's
+    event loop) does meanwhile."""
+    if resource is None:   # not on Windows: the thread's own seconds only
+        return time.thread_time()
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.thread_time() + children.ru_utime + children.ru_stime
 
 
 def _empty_row() -> dict[str, Any]:
@@ -309,10 +328,20 @@ def sweep(
         if not quiet:
             stream.write(f"sweep: {len(runs)} runs, {len(runs) - len(todo)} already complete in {out}; "
                          f"{runner.describe()}\n")
-        for key, row in runner.map(run_one, todo, progress):
+        for key, row in runner.map(run_one, todo, progress, cost=expected_cost):
             rows[key] = row
     ordered = [rows[run.key] for run in runs]
     return SweepResult(ordered, out, write_summary(ordered, runs, out))
+
+
+def expected_cost(run: SweepRun) -> float:
+    """A run's expected length, to start the longest first on a cluster
+    (:meth:`~linkage_micp.runner.Runner.map`'s ``cost``): its time limit, times its node count
+    and samples (what the incumbent engine's topologies and the MICP's size grow with)."""
+    from .synthesis.options import SynthesisSettings
+
+    limit = run.options.get("time_limit", SynthesisSettings.time_limit)
+    return float(limit) * run.options.get("max_nodes", SynthesisSettings.max_nodes) * len(run.points)
 
 
 def _describe(row: Mapping[str, Any]) -> str:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from linkage_micp.errors import OptionsError
-from linkage_micp.runner import Runner
+from linkage_micp.runner import LOCAL_CLUSTER_CONFIG, Runner, start_ranks
 
 distributed = pytest.importorskip("distributed")
 
@@ -55,10 +55,38 @@ def test_cluster_gives_the_serial_results(cluster):
     assert sorted(seen) == sorted(tasks)
 
 
-def test_local_cluster_runs_tasks_in_worker_processes():
+def test_cluster_with_costs_gives_the_serial_results(cluster):
+    tasks = {f"seed{s}": s for s in range(6)}
+    with Runner(workers=1) as serial:
+        expected = serial.map_ordered(draw, tasks, cost=float)
+    with Runner(scheduler=cluster.scheduler_address) as runner:
+        assert runner.map_ordered(draw, tasks, cost=float) == expected
+
+
+def test_start_ranks_put_the_costliest_first_and_keep_ties_in_order():
+    ranks = start_ranks([1.0, 5.0, 1.0, 3.0])
+    assert sorted(range(4), key=lambda i: -ranks[i]) == [1, 3, 0, 2]
+    assert start_ranks([]) == []
+
+
+def worker_settings(_: int) -> tuple[int, bool, float]:
+    """A worker's process, whether its profiler runs, and the scheduler's saturation it was given."""
+    import dask
+
+    return (os.getpid(), dask.config.get("distributed.worker.profile.enabled"),
+            dask.config.get("distributed.scheduler.worker-saturation"))
+
+
+def test_local_cluster_runs_tasks_in_worker_processes_with_its_settings():
     with Runner(workers=2) as runner:
-        pids = {pid for _, pid in runner.map(lambda _: os.getpid(), {i: i for i in range(4)})}
-    assert os.getpid() not in pids
+        seen = [result for _, result in runner.map(worker_settings, {i: i for i in range(4)})]
+        saturation = runner._client.run_on_scheduler(
+            lambda dask_scheduler: dask_scheduler.WORKER_SATURATION)
+    assert os.getpid() not in {pid for pid, _, _ in seen}
+    assert {(profiled, sat) for _, profiled, sat in seen} == {
+        (LOCAL_CLUSTER_CONFIG["distributed.worker.profile.enabled"],
+         LOCAL_CLUSTER_CONFIG["distributed.scheduler.worker-saturation"])}
+    assert saturation == LOCAL_CLUSTER_CONFIG["distributed.scheduler.worker-saturation"]
 
 
 def test_a_failing_task_raises_its_error(cluster):

@@ -57,6 +57,7 @@ def test_parallel_sweep_records_every_run_resumes_and_matches_serial(targets, cl
                       ("plain", broken): "failed", ("scaled", broken): "failed"}
     assert all("cplex" in r["message"] for r in result.failed)
     assert all(r["rms_rel"] < 1e-8 and r["nodes"] == 4 for r in result.rows if r["status"] == "ok")
+    assert all(0 < r["cpu_time"] and 0 < r["wall_time"] for r in result.rows)
     assert (out / "plain" / tiny / FINISHED).is_file() and not (out / "plain" / broken / FINISHED).exists()
     with open(out / "summary.csv") as handle:
         rows = list(csv.DictReader(handle))
