@@ -49,13 +49,19 @@ CONNECT_TIMEOUT = "20s"
 LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
     "distributed.scheduler.worker-saturation": 1.0,
     "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
 }
 """Dask settings of the local cluster, for tasks of seconds to minutes on single-threaded
-workers. ``worker-saturation`` 1.0: the scheduler hands a worker its next task when it finishes
-one (Dask's default 1.1 gives each one-thread worker two at once, so at the end of a sweep one
-worker can hold a queued run while the other idles). The statistical profiler (a stack sample
-of the running task every 10 ms) is off: nothing reads it. A running scheduler's workers keep
-their own settings (``docs/scaling.md`` shows how to start them with these)."""
+workers (``docs/scaling.md`` has the measurements). ``worker-saturation`` 1.0: the scheduler
+hands a worker its next task when it finishes one (Dask's default 1.1 gives each one-thread
+worker two at once, so at the end of a sweep one worker can hold a queued run while the other
+idles). No statistical profiler (a stack sample of the running task every 10 ms, which nothing
+reads). The event-loop tick (20 ms), system monitor (0.5 s) and nanny memory check (0.1 s) run
+less often: Dask's defaults cost an idle 2-worker cluster about a tenth of a core, these about
+a fiftieth. A running scheduler's workers keep their own settings (``docs/scaling.md`` shows
+how to start them with these)."""
 
 
 def dask_available() -> bool:
