@@ -34,7 +34,7 @@ from typing import Any, TypeVar
 
 from .errors import OptionsError
 
-__all__ = ["Runner", "ResultCallback", "dask_available"]
+__all__ = ["Runner", "ResultCallback", "dask_available", "start_ranks", "LOCAL_CLUSTER_CONFIG"]
 
 K = TypeVar("K", bound=Hashable)
 T = TypeVar("T")

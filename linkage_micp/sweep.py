@@ -50,8 +50,8 @@ try:
 except ImportError:   # Windows
     resource = None
 
-__all__ = ["sweep", "SweepResult", "SweepRun", "load_grid", "settings_name", "run_one", "SETTINGS", "COLUMNS",
-           "FINISHED"]
+__all__ = ["sweep", "SweepResult", "SweepRun", "load_grid", "settings_name", "run_one", "expected_cost", "SETTINGS",
+           "COLUMNS", "FINISHED"]
 
 SETTINGS: dict[str, tuple[type, ...]] = {
     "max_nodes": (int,), "pieces": (int,), "solver": (str,), "time_limit": (int, float),

@@ -9,13 +9,14 @@ import json
 import logging
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from linkage_micp.cli import main
 from linkage_micp.errors import OptionsError
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import four_bar
-from linkage_micp.sweep import FINISHED, load_grid, settings_name, sweep
+from linkage_micp.sweep import FINISHED, expected_cost, load_grid, plan, settings_name, sweep
 from linkage_micp.target import save_target
 
 distributed = pytest.importorskip("distributed")
@@ -111,3 +112,14 @@ def test_cli_sweep_quiet_serial(targets, tmp_path, capsys):
     assert (tmp_path / "out" / "plain" / "max_nodes=4,micp=false,time_limit=30" / "linkage.json").is_file()
     assert main(["sweep", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o"), "--workers", "1"]) == 1
     assert "is not a folder" in capsys.readouterr().err
+
+
+def test_longer_runs_are_expected_to_cost_more(tmp_path):
+    square = {"a": np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float), "b": np.zeros((8, 2)) + np.eye(8, 2)}
+    runs = plan(square, [{"time_limit": 10.0}, {"time_limit": 60.0, "max_nodes": 6}, {}], tmp_path)
+    costs = {(r.target, r.settings): expected_cost(r) for r in runs}
+    for target in square:
+        short, long, default = (costs[(target, name)] for name in
+                                ("time_limit=10", "max_nodes=6,time_limit=60", "defaults"))
+        assert short < long < default   # the default time limit is 120 s at 5 nodes
+    assert costs[("a", "defaults")] < costs[("b", "defaults")]   # 4 samples against 8
