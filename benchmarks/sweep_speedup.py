@@ -17,8 +17,8 @@ wall; on a shared machine that depends on the other jobs, so the *ideal* speed-u
 over (parallel CPU / workers), is reported too: the speed-up the sweep would have on idle cores.
 The load average is recorded at the start and the end of every sweep.
 
-    python benchmarks/sweep_speedup.py             # 8 targets, 60 s, MICP on (3-6 min on 2 idle cores)
-    python benchmarks/sweep_speedup.py --quick     # 4 targets, no MICP (about 1 min)
+    python benchmarks/sweep_speedup.py             # 8 targets, 60 s, MICP on
+    python benchmarks/sweep_speedup.py --quick     # 4 targets, no MICP
     python benchmarks/sweep_speedup.py --pairs 2   # two pairs of sweeps, the second parallel first
 
 Writes ``benchmarks/results/sweep_speedup/<variant>.{md,json}`` and the serial sweep's linkages to
