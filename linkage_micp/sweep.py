@@ -213,7 +213,7 @@ def _cpu_seconds() -> float:
     """CPU seconds of the calling thread plus those of this process's finished children (the
     MICP's solver processes): a run's own work, whatever else the process (a Dask worker's
     event loop) does meanwhile."""
-    if resource is None:   # not on Windows: the thread's own seconds only
+    if resource is None:   # Windows: the thread's own seconds only
         return time.thread_time()
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     return time.thread_time() + children.ru_utime + children.ru_stime
