@@ -35,7 +35,6 @@ least-squares fit, give attained values that prune. The bound returned is certif
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import time
 from collections.abc import Callable
@@ -55,6 +54,10 @@ MAX_BOXES = 4_000_000
 ABS_TOL = 1e-9
 """Default absolute precision (squared normalized units): a bound of 0 is proven once a fit
 within it is found."""
+FIXED_REL_TOL = 0.02
+"""Relative precision of the fixed-anchor bound in :func:`anchor_bounds`: a cut 2 % weaker
+loses nothing the MICP can use, and 1e-3 cost up to 2 million boxes (28 s) on a four-bar's
+path that 0.02 bounds in 50 thousand (2 s)."""
 CRANK_PIN_REL_TOL = 0.1
 """Relative precision of the crank-pin bound in :func:`anchor_bounds` (1e-3 costs 3-5x more)."""
 CRANK_PIN_SECONDS = 15.0
@@ -245,8 +248,10 @@ def _mean_fit(distances: np.ndarray, l_range: tuple[float, float]) -> np.ndarray
 
 
 def fixed_anchor_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: float = 0.1,
-                       rel_tol: float = 1e-3, abs_tol: float = ABS_TOL, max_boxes: int = MAX_BOXES) -> AnchorBound:
-    """The circle-fit bound of every end effector hung from a fixed node (module docstring)."""
+                       rel_tol: float = 1e-3, abs_tol: float = ABS_TOL, max_boxes: int = MAX_BOXES,
+                       time_limit: float | None = None) -> AnchorBound:
+    """The circle-fit bound of every end effector hung from a fixed node (module docstring);
+    ``time_limit`` (seconds, None: none) caps the search like ``max_boxes``."""
     target, box, min_length = _check(target_unit, box, min_length)
     l_range = (min_length, 2 * math.sqrt(2) * box)
 
@@ -261,7 +266,7 @@ def fixed_anchor_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: 
 
     return _branch_and_bound("fixed", _circle_box_bounds(target), np.array([-box, -box]), np.array([box, box]),
                              lambda lo, hi: np.ones_like(lo), lambda p: _mean_fit(distances(p), l_range),
-                             polish, l_range, rel_tol, abs_tol, max_boxes, None)
+                             polish, l_range, rel_tol, abs_tol, max_boxes, time_limit)
 
 
 def crank_pin_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: float = 0.1,
@@ -298,19 +303,32 @@ def crank_pin_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: flo
                              max_boxes, time_limit)
 
 
-@functools.lru_cache(maxsize=32)
-def _cached(target: tuple[tuple[float, float], ...], box: float, min_length: float, abs_tol: float,
-            crank_pin: bool) -> AnchorBounds:
-    options = dict(box=box, min_length=min_length, abs_tol=abs_tol)
-    return AnchorBounds(fixed_anchor_bound(target, **options),
-                        crank_pin_bound(target, rel_tol=CRANK_PIN_REL_TOL, time_limit=CRANK_PIN_SECONDS, **options)
-                        if crank_pin else None)
+_CACHE: dict[tuple, AnchorBounds] = {}
+"""Converged :func:`anchor_bounds` by target and options (at most :data:`_CACHE_SIZE`)."""
+_CACHE_SIZE = 32
 
 
 def anchor_bounds(target_unit: ArrayLike, *, box: float = 1.5, min_length: float = 0.1,
-                  abs_tol: float = ABS_TOL, crank_pin: bool = False) -> AnchorBounds:
-    """The anchor bounds of a normalized target: ``fixed``, and ``crank_pin`` when asked
-    (``None`` otherwise; capped at :data:`CRANK_PIN_SECONDS`). Cached: the MICP is built several times per synthesis. ``abs_tol``:
-    precision not worth paying for, e.g. a small fraction of the node weight ``w``."""
+                  abs_tol: float = ABS_TOL, crank_pin: bool = False,
+                  time_limit: float | None = None) -> AnchorBounds:
+    """The anchor bounds of a normalized target: ``fixed`` (to :data:`FIXED_REL_TOL`), and
+    ``crank_pin`` when asked (``None`` otherwise; capped at :data:`CRANK_PIN_SECONDS`).
+    ``abs_tol``: precision not worth paying for, e.g. a small fraction of the node weight ``w``.
+    ``time_limit`` (seconds, None: none; e.g. what is left of a model build's deadline) caps
+    each search: a capped bound is valid but weaker (``converged`` False). Cached unless that
+    limit cut a search short: the MICP is built several times per synthesis."""
     target = tuple(tuple(float(v) for v in row) for row in np.asarray(target_unit, dtype=float))
-    return _cached(target, float(box), float(min_length), float(abs_tol), bool(crank_pin))
+    key = (target, float(box), float(min_length), float(abs_tol), bool(crank_pin))
+    if key in _CACHE:
+        return _CACHE[key]
+    options = dict(box=key[1], min_length=key[2], abs_tol=key[3])
+    crank_seconds = CRANK_PIN_SECONDS if time_limit is None else min(CRANK_PIN_SECONDS, time_limit)
+    bounds = AnchorBounds(fixed_anchor_bound(target, rel_tol=FIXED_REL_TOL, time_limit=time_limit, **options),
+                          crank_pin_bound(target, rel_tol=CRANK_PIN_REL_TOL, time_limit=crank_seconds, **options)
+                          if crank_pin else None)
+    capped = bounds.crank_pin is not None and not bounds.crank_pin.converged and crank_seconds < CRANK_PIN_SECONDS
+    if bounds.fixed.converged and not capped:   # the bounds any later build would compute
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = bounds
+    return bounds

@@ -382,12 +382,16 @@ def _add_sector_lengths(m: pyo.ConcreteModel, options: MICPOptions) -> None:
 
 def _add_anchor_cuts(m: pyo.ConcreteModel, options: MICPOptions) -> None:
     """The anchor bounds of the target (:mod:`linkage_micp.anchor_bounds`, in
-    ``m.anchor_bounds``) as cuts on the objective's fit; nothing for ``anchor_cuts="none"``."""
+    ``m.anchor_bounds``) as cuts on the objective's fit; nothing for ``anchor_cuts="none"``.
+    Their searches stop at the build's deadline (a weaker, still valid bound; the build then
+    raises BudgetExceeded after the block)."""
     if options.anchor_cuts == "none":
         m.anchor_bounds = None
         return
+    left = None if m.build_deadline is None else max(m.build_deadline - time.perf_counter(), 0.0)
     bounds = anchor_bounds(m.target_unit, box=options.box, min_length=options.min_length,
-                           abs_tol=ANCHOR_PRECISION * options.weight, crank_pin=options.anchor_cuts == "all")
+                           abs_tol=ANCHOR_PRECISION * options.weight, crank_pin=options.anchor_cuts == "all",
+                           time_limit=left)
     m.anchor_bounds = bounds
     m.anchor = EndEffectorAnchorCuts(fit=m.objective.fit, connection=m.connectivity.C, fixed=m.state.F,
                                      used=m.state.U, node=options.max_nodes - 1, fixed_anchor=bounds.fixed.lower,

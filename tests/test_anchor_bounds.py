@@ -15,7 +15,7 @@ from linkage_micp.errors import OptionsError, TargetCurveError
 from linkage_micp.extract import constraint_violations, set_start
 from linkage_micp.kinematics import simulate
 from linkage_micp.model import MICPOptions, build_model
-from linkage_micp.references import compact_five_node, compact_four_bar
+from linkage_micp.references import compact_five_node, compact_four_bar, random_linkage
 from linkage_micp.target import normalize
 
 HAVE_HIGHS = pyo.SolverFactory("appsi_highs").available(exception_flag=False)
@@ -132,6 +132,18 @@ def test_anchor_bounds_are_cached_and_the_crank_pin_is_optional():
     first = anchor_bounds(target)
     assert anchor_bounds(target) is first and first.crank_pin is None
     assert anchor_bounds(target, crank_pin=True).crank_pin.lower == 0.0
+
+
+def test_a_time_limited_anchor_bound_is_valid_weaker_and_not_cached():
+    """The path of a random four-bar, whose circle fit is far from 0: cut off at once (the
+    build's deadline passed), the search keeps a valid bound below the converged one, and a
+    later build with time gets the full bound."""
+    target = unit(simulate(random_linkage(4, np.random.default_rng([4, 2])), 10).end_effector_path)
+    cut = anchor_bounds(target, time_limit=0.0)
+    full = anchor_bounds(target)
+    assert not cut.fixed.converged and full.fixed.converged and anchor_bounds(target) is full
+    assert 0.0 <= cut.fixed.lower <= full.fixed.lower <= full.fixed.upper
+    assert full.fixed.lower >= full.fixed.upper / 1.02 * (1 - 1e-9) - 1e-9   # FIXED_REL_TOL, ABS_TOL
 
 
 # -- the cuts ----------------------------------------------------------------------------------
