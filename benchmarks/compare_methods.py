@@ -24,11 +24,14 @@ Usage::
     python benchmarks/compare_methods.py              # the whole gallery, 120 s each
     python benchmarks/compare_methods.py --quick --render   # rewrite the tables from the JSON
     python benchmarks/compare_methods.py --workers 2        # (target, method) runs two at a time
+    python benchmarks/compare_methods.py --methods pipeline incumbent   # only these columns run
 
 Writes ``benchmarks/results/compare_methods/<variant>.{md,json}`` and every answer as a
 ``linkage-micp/1`` JSON under ``benchmarks/results/compare_methods/linkages/<variant>/<target>_<method>.json``
 (read by ``gallery_grid.py``). The variant is ``quick`` or ``full`` (no suffix), suffixed by
-``--time`` and ``--targets`` when given (e.g. ``full_20s``), so no run overwrites another's.
+``--time``, ``--targets`` and ``--methods`` when given (e.g. ``full_20s``,
+``full_methods-pipeline-incumbent``), so no run overwrites another's; the tables show only the
+methods that ran.
 """
 
 from __future__ import annotations
@@ -42,8 +45,8 @@ from collections.abc import Callable
 import numpy as np
 
 from _common import (QUICK_TARGETS, GalleryTarget, add_runner_arguments, command, finish_machine, fmt, gallery,
-                     linkage_dir, machine, machine_line, micp_rounds, relative, render_results, run_tasks, score,
-                     table, timed, variant, write_results)
+                     linkage_dir, machine, machine_line, micp_rounds, option_suffix, relative, render_results,
+                     run_tasks, score, table, timed, variant, write_results)
 from linkage_micp.baselines import simulated_annealing
 from linkage_micp.kinematics import crank_angles, dyad
 from linkage_micp.linkage import Linkage, Motor, Node
@@ -61,8 +64,10 @@ TIE = 1e-3
 def run_pipeline(g: GalleryTarget, budget: float, seed: int) -> tuple[Linkage | None, dict]:
     """synthesize() with HiGHS: incumbents, MICP (verify and cut), refinement."""
     r = synthesize(g.points, max_nodes=g.K, pieces=g.S, solver="highs", time_limit=budget, seed=seed)
+    passes = {c.source.split(" #")[0] for c in r.candidates if c.source.startswith("incumbent")}
     return r.linkage, {"bound": r.bound, "gap": r.gap if math.isfinite(r.gap) else None,
-                       "stage_times": r.stage_times, "micp_rounds": micp_rounds(r)}
+                       "stage_times": r.stage_times, "micp_rounds": micp_rounds(r), "micp_skipped": r.micp_skipped,
+                       "incumbent_passes": len(passes), "best_source": r.best.source if r.best else None}
 
 
 def run_incumbent(g: GalleryTarget, budget: float, seed: int) -> tuple[Linkage | None, dict]:
@@ -180,11 +185,16 @@ RUNNERS: dict[str, Callable[[GalleryTarget, float, int], tuple[Linkage | None, d
 
 def winners(row: dict) -> list[str]:
     """The methods with the least valid rms_rel on one target (ties: exact, or within TIE)."""
-    errs = {m: row[m]["rms_rel"] for m in METHODS if m in row and row[m]["valid"] and row[m]["rms_rel"] is not None}
+    errs = {m: row[m]["rms_rel"] for m in ran(row) if row[m]["valid"] and row[m]["rms_rel"] is not None}
     if not errs:
         return []
     best = min(errs.values())
     return [m for m, e in errs.items() if (e <= EXACT and best <= EXACT) or e <= best * (1 + TIE)]
+
+
+def ran(row: dict) -> tuple[str, ...]:
+    """The methods of :data:`METHODS` that ran on ``row``'s target (``--methods``)."""
+    return tuple(m for m in METHODS if m in row)
 
 
 def versus(rows: list[dict], a: str, b: str) -> tuple[int, int, int]:
@@ -204,37 +214,63 @@ def cell(res: dict) -> str:
     return fmt(res["rms_rel"]) + ("" if res["valid"] else " (invalid)")
 
 
+def _pipeline_details(extra: dict) -> list:
+    """The pipeline's detail cells: its MICP rounds (or why it was skipped), gap, incumbent
+    passes and the source of its answer (runs before the time policy recorded neither)."""
+    skipped = extra.get("micp_skipped")
+    micp = "; ".join(f"{r['status']} {fmt(r['wall_time'])} s" for r in extra["micp_rounds"]) or \
+        (f"skipped: {skipped.split(' (')[0]}" if skipped else "not run")
+    return [micp, fmt(extra["gap"]), extra.get("incumbent_passes", "-"), extra.get("best_source", "-")]
+
+
+DETAILS: dict[str, tuple[tuple[str, ...], Callable[[dict], list]]] = {
+    "pipeline": (("pipeline MICP rounds", "pipeline gap", "incumbent passes", "pipeline answer from"),
+                 _pipeline_details),
+    "SA": (("SA samples",), lambda extra: [extra["samples"]]),
+    "DE": (("DE restarts",), lambda extra: [extra["restarts"]]),
+}
+"""Per method: the head of its detail columns and the cells of one run's ``extra``."""
+
+
+def _not_run(methods: tuple[str, ...]) -> str:
+    """The results line's note on the methods of :data:`METHODS` that did not run."""
+    missing = [m for m in METHODS if m not in methods]
+    return f" (not re-run here: {', '.join(missing)}; see the other variants)" if missing else ""
+
+
 def markdown(rows: list[dict], args: argparse.Namespace, info: dict) -> list[str]:
+    methods = ran(rows[0]) if rows else METHODS
     lines = [f"# Methods at equal wall time ({args.time:g} s per method and target, seed {args.seed})", "",
              machine_line(info), "",
              f"Command: `{args.command}`", "",
+             f"Methods run: {', '.join(methods)}" + _not_run(methods),
+             "",
              "Exact rms_rel of the verified answer (re-simulated over the full cycle in the target's units; "
              "nodes in brackets); best per target in the last column.", ""]
     body = []
     for row in rows:
-        cells = [f"{cell(row[m])} [{row[m]['nodes'] or '-'}]" for m in METHODS]
+        cells = [f"{cell(row[m])} [{row[m]['nodes'] or '-'}]" for m in methods]
         body.append([row["target"], row["K"], row["T"], *cells, ", ".join(winners(row)) or "-"])
-    lines += table(["target", "K", "T", *METHODS, "best"], body)
+    lines += table(["target", "K", "T", *methods, "best"], body)
     lines += ["", "Wall time actually used (s) and method details:", ""]
-    detail = []
-    for row in rows:
-        p, s, d = row["pipeline"], row["SA"], row["DE"]
-        micp = p["extra"]["micp_rounds"]
-        micp_s = "; ".join(f"{r['status']} {fmt(r['wall_time'])} s" for r in micp) or "not run (no time left)"
-        detail.append([row["target"], *(row[m]["wall"] for m in METHODS), micp_s, fmt(p["extra"]["gap"]),
-                       s["extra"]["samples"], d["extra"]["restarts"]])
-    lines += table(["target", *(f"{m} (s)" for m in METHODS), "pipeline MICP rounds", "pipeline gap",
-                    "SA samples", "DE restarts"], detail)
+    heads = [h for m in methods if m in DETAILS for h in DETAILS[m][0]]
+    lines += table(["target", *(f"{m} (s)" for m in methods), *heads],
+                   [[row["target"], *(row[m]["wall"] for m in methods),
+                     *(cell_ for m in methods if m in DETAILS for cell_ in DETAILS[m][1](row[m]["extra"]))]
+                    for row in rows])
     lines += ["", "Head to head (better / tie / worse, invalid = worse):", ""]
-    lines += table(["comparison", "better", "tie", "worse"],
-                   [[f"{a} vs {b}", *versus(rows, a, b)] for a, b in
-                    (("pipeline", "SA"), ("pipeline", "DE"), ("pipeline", "incumbent"), ("incumbent", "SA"))])
+    pairs = [(a, b) for a, b in (("pipeline", "SA"), ("pipeline", "DE"), ("pipeline", "incumbent"), ("incumbent", "SA"))
+             if a in methods and b in methods]
+    lines += table(["comparison", "better", "tie", "worse"], [[f"{a} vs {b}", *versus(rows, a, b)] for a, b in pairs])
     lines += ["", "Notes:", "",
               f"- Ties: both rms_rel below {EXACT:g}, or within a relative {TIE:g} of each other.",
-              "- pipeline: `synthesize(target, max_nodes=K, pieces=S, solver=\"highs\", time_limit=budget)`; "
-              "its incumbent stage gets half of the budget and the MICP what is left after a reserve of "
-              "about 9 s for the watchdog grace, extraction and refinement, so at short budgets the MICP may "
-              "not run at all (the 'MICP rounds' column says so).",
+              "- pipeline: `synthesize(target, max_nodes=K, pieces=S, solver=\"highs\", time_limit=budget)`, "
+              "under the time policy of `docs/architecture.md`: its incumbent stage is the "
+              "incumbent engine alone, fit for fit (same work budget, the whole time limit), an exact answer "
+              "ends the run (MICP 'skipped: the answer is exact'), the MICP gets the time left and stops once "
+              "stalled, and what it leaves goes to further incumbent passes on the best topologies "
+              "('incumbent passes' counts the first). Runs whose table has '-' there predate the policy: "
+              "their incumbent stage got half of the budget.",
               "- incumbent: the same call with `micp=False` (the whole budget to the incumbent engine).",
               "- SA: `simulated_annealing(target, max_nodes=K, time_limit=budget)`; the paper gives SA "
               "1,000,000 samples, the column 'SA samples' is what the budget allowed here.",
@@ -280,6 +316,8 @@ def main() -> None:
     ap.add_argument("--time", type=float, help="seconds per method and target (default 20 quick, 120 full)")
     ap.add_argument("--targets", nargs="+", help="gallery names (default: quick set or all)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--methods", nargs="+", choices=METHODS,
+                    help=f"methods to run (default: all of {', '.join(METHODS)})")
     ap.add_argument("--render", action="store_true",
                     help="no runs: rewrite the markdown of this variant from its JSON (after a change of the tables)")
     add_runner_arguments(ap, default=1)   # serial unless asked
@@ -288,17 +326,19 @@ def main() -> None:
     args.time = args.time or default_time
     args.command = command("compare_methods.py", sys.argv[1:])
     targets = gallery(args.targets or (QUICK_TARGETS if args.quick else None))
-    name = variant(args.quick, args.time, default_time, args.targets)
+    methods = tuple(m for m in METHODS if m in (args.methods or METHODS))
+    name = variant(args.quick, args.time, default_time, args.targets) + \
+        option_suffix(methods=(list(methods), list(METHODS)))
     if args.render:
         render_results("compare_methods", name, args, markdown)
         return
     info = machine()
-    tasks = {f"{g.name} {method}": (g, method, args.time, args.seed) for g in targets for method in METHODS}
+    tasks = {f"{g.name} {method}": (g, method, args.time, args.seed) for g in targets for method in methods}
     runs = iter(run_tasks(args, measure, tasks, describe=progress_line))
     rows = []
     for g in targets:
         row = {"target": g.name, "K": g.K, "S": g.S, "T": g.T}
-        for method in METHODS:
+        for method in methods:
             linkage, result = next(runs)
             row[method] = {**result, "linkage": save_linkage(linkage, name, g.name, method)}
         row["best"] = winners(row)
@@ -306,7 +346,7 @@ def main() -> None:
     info = finish_machine(info)
     write_results("compare_methods", name, markdown(rows, args, info),
                   {"machine": info, "command": args.command, "variant": name, "time_per_method": args.time,
-                   "seed": args.seed, "methods": METHODS, "rows": rows})
+                   "seed": args.seed, "methods": methods, "rows": rows})
 
 
 if __name__ == "__main__":

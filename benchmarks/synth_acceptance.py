@@ -3,16 +3,21 @@
 For each K in 4, 5, 6 and several seeds: a random K-node linkage (`references.random_linkage`)
 placed at an arbitrary scale (1 to 300) and position (up to 1e4 from the origin), sampled at
 T in 10..16 equal crank steps, is written as a target CSV; then the command
-`linkage-micp synth TARGET.csv --max-nodes K --out DIR` (run as `python -m linkage_micp.cli` by
-this script's interpreter) runs in a subprocess (default time limit), and its `linkage.json` is
+`linkage-micp synth TARGET.csv --max-nodes K --out DIR [--time-limit S]` (run as
+`python -m linkage_micp.cli` by this script's interpreter) runs in a subprocess (default: the
+command's own time limit), and its `linkage.json` is
 re-simulated by the independent simulator of `tests/independent_sim.py` (written only from
 shared/linkage-format.md). Goal: every run returns within 60 s with a linkage that assembles over
-the full cycle with rms_rel < 1e-4. The cases run as tasks of `linkage_micp.runner.Runner`
-(`--workers N` runs N at once; their 60 s then share the machine's cores).
+the full cycle with rms_rel < 1e-4. The target CSV holds 9 significant digits
+(:func:`linkage_micp.target.save_target`), so an exact answer should end the run early: each row
+records the wall time to exit, the MICP's round statuses or why it was skipped (`report.json`), and
+the summary gives the median wall time. The cases run as tasks of `linkage_micp.runner.Runner`
+(`--workers N` runs N at once; their time limits then share the machine's cores).
 
-    .venv/bin/python benchmarks/synth_acceptance.py [--seeds 5] [--workers 2]
+    .venv/bin/python benchmarks/synth_acceptance.py [--seeds 5] [--workers 2] [--time-limit 60]
 
-Writes ``benchmarks/results/synth_acceptance/full.{md,json}`` (``full_seeds<N>`` for other ``--seeds``).
+Writes ``benchmarks/results/synth_acceptance/full.{md,json}`` (``full_seeds<N>`` for other ``--seeds``,
+``_time-limit<S>`` appended for ``--time-limit``).
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ from linkage_micp.target import save_target
 STEM = "synth_acceptance"
 
 
-def case(k: int, seed: int, folder: Path) -> dict:
+def case(k: int, seed: int, folder: Path, time_limit: float | None = None) -> dict:
     """One random K-node target through ``linkage-micp synth``, scored by the independent simulator."""
     sim = tests_module("independent_sim")
     rng = np.random.default_rng([k, seed])
@@ -48,8 +53,9 @@ def case(k: int, seed: int, folder: Path) -> dict:
     csv = save_target(folder / f"k{k}_s{seed}.csv", target)
     out = folder / f"k{k}_s{seed}"
     started = time.perf_counter()
+    limit = [] if time_limit is None else ["--time-limit", f"{time_limit:g}"]
     run = subprocess.run([sys.executable, "-m", "linkage_micp.cli", "synth", str(csv), "--max-nodes", str(k),
-                          "--out", str(out)], capture_output=True, text=True)
+                          "--out", str(out), *limit], capture_output=True, text=True)
     wall = time.perf_counter() - started
     row = {"K": k, "seed": seed, "T": samples, "scale": scale, "exit": run.returncode, "wall_s": wall}
     if run.returncode == 0:
@@ -59,32 +65,48 @@ def case(k: int, seed: int, folder: Path) -> dict:
         assembles = all(np.isfinite(v).all() for v in dense.values())
         side = float(np.max(target.max(axis=0) - target.min(axis=0)))
         rms = float(np.sqrt(np.mean(np.sum((path - target) ** 2, axis=1))))
-        row.update(nodes=len(found["nodes"]), rms_rel=rms / side, assembles=assembles)
+        row.update(nodes=len(found["nodes"]), rms_rel=rms / side, assembles=assembles, **_pipeline(out))
     else:
         row.update(stderr=run.stderr.strip().splitlines()[-1:])
     return row
 
 
+def _pipeline(out: Path) -> dict:
+    """What the run's ``report.json`` says of its stages: the MICP's round statuses (or why it
+    was skipped) and the seconds per stage."""
+    report = json.loads((out / "report.json").read_text())
+    rounds = [r["status"] for r in report["micp_rounds"]]
+    micp = ", ".join(rounds) if rounds else f"skipped: {report['settings'].get('micp_skipped') or '-'}"
+    return {"micp": micp, "stage_times": report["stage_times"]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--time-limit", type=float, help="--time-limit of every synth run (default: synth's own)")
     add_runner_arguments(parser, default=1)   # serial unless asked
     args = parser.parse_args()
     info = machine()
     with tempfile.TemporaryDirectory() as tmp:
-        tasks = {f"k{k}_s{seed}": (k, seed, Path(tmp)) for k in (4, 5, 6) for seed in range(args.seeds)}
+        tasks = {f"k{k}_s{seed}": (k, seed, Path(tmp), args.time_limit)
+                 for k in (4, 5, 6) for seed in range(args.seeds)}
         rows = run_tasks(args, case, tasks, describe=json.dumps)
     ok = [r for r in rows if r["exit"] == 0 and r["assembles"] and r["rms_rel"] < 1e-4 and r["wall_s"] < 60]
-    lines = ["# `linkage-micp synth` acceptance (random K-node targets, default time limit)", "",
+    limit = "default time limit" if args.time_limit is None else f"--time-limit {args.time_limit:g}"
+    lines = [f"# `linkage-micp synth` acceptance (random K-node targets, {limit})", "",
              f"command: `{command('synth_acceptance.py', sys.argv[1:])}`", "",
-             "| K | seed | T | scale | exit | nodes | rms_rel | assembles | wall (s) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| K | seed | T | scale | exit | nodes | rms_rel | assembles | wall (s) | MICP |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['K']} | {r['seed']} | {r['T']} | {r['scale']:.1f} | {r['exit']} | {r.get('nodes', '-')} | "
-                     f"{r.get('rms_rel', float('nan')):.2e} | {r.get('assembles', '-')} | {r['wall_s']:.1f} |")
+                     f"{r.get('rms_rel', float('nan')):.2e} | {r.get('assembles', '-')} | {r['wall_s']:.1f} | "
+                     f"{r.get('micp', '-')} |")
     info = finish_machine(info)
-    lines += ["", f"**{len(ok)} of {len(rows)}** within 60 s, assembling, rms_rel < 1e-4.", "", machine_line(info)]
-    write_results(STEM, "full" + option_suffix(seeds=(args.seeds, 5)), lines, {"machine": info, "rows": rows})
+    median = float(np.median([r["wall_s"] for r in rows]))
+    lines += ["", f"**{len(ok)} of {len(rows)}** within 60 s, assembling, rms_rel < 1e-4; median wall time to exit "
+              f"{median:.1f} s.", "", machine_line(info)]
+    name = "full" + option_suffix(seeds=(args.seeds, 5), **{"time-limit": (args.time_limit, None)})
+    write_results(STEM, name, lines, {"machine": info, "rows": rows, "median_wall_s": median})
 
 
 if __name__ == "__main__":

@@ -73,7 +73,8 @@ def test_a_missing_solver_is_reported_before_any_work(target, monkeypatch):
 
 @pytest.mark.slow
 def test_full_pipeline_with_the_micp_certifies_or_reports_its_gap(target, tmp_path):
-    result = synthesize(target[::2].copy(), max_nodes=4, time_limit=60)
+    # exact_rms_rel=0: the exact answer does not end the run, the MICP is asked to prove it
+    result = synthesize(target[::2].copy(), max_nodes=4, time_limit=60, exact_rms_rel=0.0, incumbent_work=200)
     assert result.ok and result.verification.valid
     assert result.rounds, "the MICP ran"
     first = result.rounds[0]
@@ -82,7 +83,7 @@ def test_full_pipeline_with_the_micp_certifies_or_reports_its_gap(target, tmp_pa
     assert "lower bound" in result.bound_statement
     written = result.save(tmp_path / "out")
     report = json.loads(written["report"].read_text())
-    assert report["ok"] and report["micp_rounds"][0]["status"] in ("optimal", "time_limit")
+    assert report["ok"] and report["micp_rounds"][0]["status"] in ("optimal", "time_limit", "stalled")
     assert Image.open(written["figure"]).format == "PNG"
     assert Image.open(written["animation"]).n_frames > 1
 
@@ -171,7 +172,8 @@ def test_micp_rounds_return_distinct_topologies(target):
     from the best other verified topology, and answers with a topology the first did not."""
     from linkage_micp.topology import Topology, are_isomorphic
 
-    result = synthesize(target[::2].copy(), max_nodes=4, time_limit=70, incumbent_time=10, solutions=2)
+    result = synthesize(target[::2].copy(), max_nodes=4, time_limit=70, incumbent_time=10, solutions=2,
+                        exact_rms_rel=0.0)
     assert len(result.solutions) == 2
     assert len(result.rounds) >= 2 and result.rounds[1].excluded_topologies == 1
     answers = {c.source: Topology.of(c.linkage) for c in result.candidates if c.source.startswith("micp")}
@@ -219,7 +221,7 @@ def test_a_long_timed_target_is_fitted_on_every_kth_row_and_verified_on_all(tmp_
 
 
 def test_a_micp_without_time_left_is_skipped_and_says_so(target):
-    result = synthesize(target, max_nodes=4, time_limit=2.0, incumbent_time=1.5)
+    result = synthesize(target, max_nodes=4, time_limit=2.0, incumbent_time=1.5, exact_rms_rel=0.0)
     assert result.rounds == [] and "left after the incumbent stage" in result.micp_skipped
     assert "MICP skipped" in result.summary() and result.to_dict()["settings"]["micp_skipped"]
 

@@ -4,8 +4,8 @@ Contract: check every option once (:class:`~linkage_micp.synthesis.options.Synth
 and the solver's availability before any search, then run the stages on one
 :class:`~linkage_micp.synthesis.run.Run`: the incumbent engine
 (:mod:`~linkage_micp.synthesis.incumbents`), the MICP with verify and cut
-(:mod:`~linkage_micp.synthesis.micp_stage`), and return what was verified, also when
-interrupted.
+(:mod:`~linkage_micp.synthesis.micp_stage`) unless the answer is already exact, further incumbent
+passes in the time the MICP leaves, and return what was verified, also when interrupted.
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ from ..errors import SolverUnavailableError
 from ..target import check_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
 from .conflicts import no_topology_conflict
-from .incumbents import incumbents
+from .incumbents import incumbents, more_incumbents
 from .micp_stage import micp as micp_stage
+from .micp_stage import certified, skip_micp
 from .options import SynthesisOptions, SynthesisSettings, target_samples
 from .results import SynthesisResult
 from .run import Progress, Run
@@ -67,9 +68,13 @@ def synthesize(
     ``tolerance``, ``micp_options``, ``samples``, ``exact_rms_rel``, ``timing``, ``closed``). Each
     may also be given as a keyword of the same name (``synthesize(target, solver="scip")``), but
     not both ways.
-    ``incumbent_time`` defaults to half of ``time_limit`` with the MICP (it stops early on an
-    exact fit); the incumbent engine's budget is ``incumbent_work`` starts fitted, so that a
-    seed gives the same answer on a fast and a loaded machine while the time is not reached.
+    The time policy (``docs/architecture.md``): the incumbent stage's budget is
+    ``incumbent_work`` starts fitted (so that a seed gives the same answer on a fast and a
+    loaded machine while the time is not reached), within ``incumbent_time`` seconds (default:
+    the whole time limit, with or without the MICP), so it does what ``micp=False`` does; an
+    exact answer (``exact_rms_rel``) ends the run there; else the MICP gets the time left and
+    stops once stalled, and what it leaves goes back to the incumbent engine (further passes on
+    the best topologies).
     ``micp_options`` override fields of :class:`linkage_micp.model.MICPOptions` other than
     ``max_nodes``, ``pieces`` and ``weight``. ``samples``: how many of a timed target's rows the
     fits and the MICP use (every ``k``-th row, so it must divide the row count; default: all
@@ -116,9 +121,9 @@ def synthesize(
     try:
         if run.conflict is None:
             run.note("incumbent", f"searching the topologies of up to {settings.max_nodes} nodes")
-            incumbents(run, max(0.5, min(_incumbent_budget(settings), run.remaining() - 1.0)))
+            incumbents(run, _incumbent_budget(run))
             if micp:
-                micp_stage(run)
+                _after_incumbents(run)
     except KeyboardInterrupt as exc:   # Ctrl-C, or errors.Interrupted from a signal handler
         interrupted = getattr(exc, "signal", "SIGINT")
         run.note("interrupted", f"{interrupted}: stopped; keeping the candidates verified so far")
@@ -126,11 +131,30 @@ def synthesize(
     return run.result(interrupted)
 
 
-def _incumbent_budget(settings: SynthesisSettings) -> float:
-    """Seconds for the incumbent engine: ``incumbent_time``, else half of the time limit with the
-    MICP and all of it without."""
-    given = settings.options.incumbent_time
-    return given if given is not None else settings.time_limit / (2.0 if settings.micp else 1.0)
+def _incumbent_budget(run: Run) -> float:
+    """Seconds for the incumbent stage: ``incumbent_time`` when given, else the whole time limit
+    (less a second for verifying its answers), with or without the MICP. Its work budget
+    (``incumbent_work``) is what normally ends it, so the pipeline's incumbent stage does what
+    the incumbent engine alone (``micp=False``) does, fit for fit, and the MICP gets only what is
+    left: at equal time the pipeline never answers worse than the engine alone."""
+    given = run.settings.options.incumbent_time
+    return max(0.5, min(run.settings.time_limit if given is None else given, run.remaining() - 1.0))
+
+
+def _after_incumbents(run: Run) -> None:
+    """The rest of the time after the incumbent stage (``docs/architecture.md``, time policy):
+    nothing when its answer is exact (:meth:`Run.exact`; the MICP is skipped and the report says
+    why); else the MICP, which stops once stalled (:data:`~linkage_micp.synthesis.micp_stage.MICP_STALL`),
+    then, unless it certified the answer, what is left goes back to the incumbent engine
+    (:func:`~linkage_micp.synthesis.incumbents.more_incumbents`)."""
+    if run.exact():
+        best = run.best()
+        skip_micp(run, f"the answer is exact (rms_rel {best.verification.error.rms_rel:.3g} <= exact_rms_rel "
+                       f"{run.settings.options.exact_rms_rel:.3g}); pass exact_rms_rel=0 to have the MICP prove it")
+        return
+    micp_stage(run)
+    if not certified(run):
+        more_incumbents(run)
 
 
 def _check_solver(solver: str) -> None:

@@ -3,7 +3,9 @@
 Contract: :func:`incumbents` fits every topology of at most ``max_nodes`` nodes that the design
 constraints admit (:func:`~linkage_micp.incumbent.find_incumbents`, shaped by the constraints and
 the minimum transmission angle, under the run's timing), refines and verifies the best few through
-:meth:`~linkage_micp.synthesis.run.Run.consider`. :func:`refine_candidate` is the one exact
+:meth:`~linkage_micp.synthesis.run.Run.consider`; :func:`more_incumbents` gives the time the MICP
+left to further passes of the engine on the best topologies (fresh starts, seeded by
+:func:`pass_seed`). :func:`refine_candidate` is the one exact
 refinement (Eq. NLP, :func:`~linkage_micp.refine.refine`) every stage uses: the run's minimum
 angle plus :data:`REFINE_MARGIN`, the design constraints, regions tightened while a node still
 breaks one between samples, Ipopt never past the run's time limit, and under free timing the
@@ -28,8 +30,11 @@ from .run import Run
 
 if TYPE_CHECKING:
     from ..constraints import DesignConstraint
+    from ..incumbent import Candidate
+    from ..topology import Topology
 
-__all__ = ["incumbents", "refine_candidate", "REFINE_MARGIN", "REGION_MARGINS", "FIT_GRID"]
+__all__ = ["incumbents", "more_incumbents", "pass_seed", "refine_candidate", "REFINE_MARGIN", "REGION_MARGINS",
+           "FIT_GRID", "LEADERS", "MORE_STARTS", "MORE_LEAST"]
 
 REFINE_MARGIN = math.radians(1.0)
 """Refinement enforces the minimum transmission angle plus this margin at the samples, so that
@@ -38,6 +43,18 @@ the dense cycle (between samples) still clears the minimum."""
 REGION_MARGINS = (0.0, 0.01, 0.03, 0.1)
 """Margins, as fractions of the target's larger side, by which refinement tightens region
 constraints, tried in turn until no node breaks a region between samples."""
+
+LEADERS = 4
+"""Topologies of the incumbent stage's best that :func:`more_incumbents` fits again (the engine's
+``keep``: the fewest its successive halving keeps in a round)."""
+
+MORE_STARTS = 16
+"""Starts per crank direction of the first round of a :func:`more_incumbents` pass (twice the
+engine's first round), doubled each round as the engine's halving does: at the default work
+(1200 starts) a pass over 4 topologies is 3 rounds of 16, 32 and 64 starts and part of a fourth."""
+
+MORE_LEAST = 3.0
+"""Fewest seconds worth starting another incumbent pass for (:func:`more_incumbents`)."""
 
 FIT_GRID = 36
 """Fewest crank angles (10 degrees apart) on which the incumbent engine's fits hold a minimum
@@ -86,20 +103,74 @@ def incumbents(run: Run, budget: float) -> None:
     """Stage 1: enumerated topologies (those the design constraints admit), multi-start fits
     shaped by the constraints and the minimum angle (:func:`_fit_options`), exact refinement
     within ``budget`` seconds and the run's work budget; verify the best few (``max(3, 2 k)`` for
-    ``solutions = k``, each refined)."""
+    ``solutions = k``, each refined). The best :data:`LEADERS` topologies are kept on the run
+    (:attr:`Run.leaders`) for :func:`more_incumbents`."""
+    found = _search(run, budget, run.settings.seed, "incumbent")
+    run.leaders = [c.topology for c in found[:LEADERS]]
+    _verify_found(run, found, "incumbent")
+
+
+def more_incumbents(run: Run) -> None:
+    """The time the MICP left (it stalled, or was skipped) back to the incumbent engine: passes
+    ``p = 1, 2, ...`` of :func:`~linkage_micp.incumbent.find_incumbents` on the stage's
+    :attr:`Run.leaders` alone, :data:`MORE_STARTS` starts per crank direction doubled each
+    round, the run's work budget each, seeded by :func:`pass_seed` (deterministic: a pass gives
+    the same fits on any machine unless the time limit cuts it), each pass's best verified as
+    ``incumbent pass p #r``; until the time is spent (less than :data:`MORE_LEAST` s left
+    after the :data:`~linkage_micp.synthesis.micp_stage.RESERVE`) or the answer is exact."""
+    from .micp_stage import RESERVE
+
+    number = 0
+    while run.leaders and not run.exact() and run.remaining() - RESERVE >= MORE_LEAST:
+        number += 1
+        label = f"incumbent pass {number + 1}"
+        run.note("incumbent", f"{label}: {run.remaining():.1f} s left; fitting the {len(run.leaders)} best "
+                              f"topologies again with fresh starts")
+        found = _search(run, run.remaining() - RESERVE, pass_seed(run.settings.seed, number), label,
+                        leaders=run.leaders, n_starts=MORE_STARTS)
+        _verify_found(run, found, label)
+
+
+def pass_seed(seed: int, number: int) -> int:
+    """The seed of the incumbent engine's pass ``number + 1`` (:func:`more_incumbents`) of a run
+    seeded ``seed``: drawn from ``SeedSequence([seed, number])``, so that no pass repeats the
+    first pass's starts or another's."""
+    return int(np.random.SeedSequence([seed, number]).generate_state(1)[0])
+
+
+def _search(run: Run, budget: float, seed: int, label: str, *, leaders: Sequence[Topology] | None = None,
+            n_starts: int | None = None) -> list[Candidate]:
+    """One run of :func:`~linkage_micp.incumbent.find_incumbents` within ``budget`` seconds and
+    the run's work budget, from ``seed``, on the topologies the design constraints admit (and,
+    when given, only ``leaders``), with ``n_starts`` starts per crank direction in its first
+    round (None: the engine's default); its time goes to the ``"incumbent"`` stage."""
     from ..constraints import admits
     from ..incumbent import find_incumbents
 
     start = time.perf_counter()
-    found = find_incumbents(run.unit, run.settings.max_nodes, time_budget=budget, seed=run.settings.seed,
+    admit = functools.partial(admits, run.constraints)
+    chosen = admit if leaders is None else functools.partial(_among, tuple(leaders), admit)
+    extra = {} if n_starts is None else {"n_starts": n_starts}
+    found = find_incumbents(run.unit, run.settings.max_nodes, time_budget=max(0.5, budget), seed=seed,
                             refine=functools.partial(_refine_in_user_units, run, _refiner(run, run.constraints)),
-                            admit=functools.partial(admits, run.constraints),
-                            exact_needed=run.settings.solutions, work=run.settings.options.incumbent_work,
+                            admit=chosen, exact_needed=run.settings.solutions, work=run.settings.options.incumbent_work,
                             tolerance=run.settings.options.exact_rms_rel,
                             required_sin=math.sin(run.settings.min_transmission_angle),
-                            **run.timing_keywords(), **_fit_options(run))
+                            **extra, **run.timing_keywords(), **_fit_options(run))
     run.timed("incumbent", time.perf_counter() - start)
-    run.note("incumbent", f"{len(found)} topologies fitted in {time.perf_counter() - start:.1f}s")
+    run.note("incumbent", f"{label}: {len(found)} topologies fitted in {time.perf_counter() - start:.1f}s")
+    return found
+
+
+def _among(leaders: tuple[Topology, ...], admit: Callable[[Topology], bool], topology: Topology) -> bool:
+    """``topology`` is one of ``leaders`` and ``admit`` admits it."""
+    return topology in leaders and admit(topology)
+
+
+def _verify_found(run: Run, found: Sequence[Candidate], label: str) -> None:
+    """Verify the best few of ``found`` (``max(3, 2 k)`` for ``solutions = k``) as
+    ``<label> #<rank>``; the leader was refined by the engine, the others are refined when the
+    design constraints, alternatives or an unmet angle ask for it."""
     alternatives = run.settings.solutions > 1
     for rank, cand in enumerate(found[:max(3, 2 * run.settings.solutions)]):
         linkage = run.norm.linkage_to_user(cand.linkage)
@@ -107,7 +178,7 @@ def incumbents(run: Run, budget: float) -> None:
         # on the others (the fits already aimed at both).
         if run.constraints or (alternatives and rank > 0) or cand.rank_key[0]:
             linkage = refine_candidate(run, linkage)
-        run.consider(f"incumbent #{rank + 1}", linkage)
+        run.consider(f"{label} #{rank + 1}", linkage)
 
 
 def refine_candidate(run: Run, linkage: Linkage, constraints: Sequence[DesignConstraint] | None = None) -> Linkage:

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from ..constraints import DesignConstraint
     from ..model import MICPOptions
 
-__all__ = ["micp", "skip_micp", "micp_options", "started_model", "write_start", "wider", "record_class",
+__all__ = ["micp", "skip_micp", "certified", "micp_options", "started_model", "write_start", "wider", "record_class",
            "RESERVE", "MICP_STALL", "MICP_LEAST"]
 
 RESERVE = 4.0
@@ -224,7 +224,7 @@ def micp(run: Run) -> None:
         with contextlib.suppress(LinkageMicpError):   # an answer of a broken topology counts for none
             returned.add(topology_form(answer))
         enough = len(returned) >= wanted
-        if enough and _certified(run):
+        if enough and certified(run):
             run.note("micp", "verified answer within tolerance of the bound: certified")
             break
         close = report.verification.valid and report.objective - result.objective <= \
@@ -252,7 +252,7 @@ def _next_start(run: Run, returned: set) -> Linkage | None:
                 None)
 
 
-def _certified(run: Run) -> bool:
+def certified(run: Run) -> bool:
     """The best verified objective within ``tolerance`` (relative, at least absolute) of the bound."""
     best, bound = run.best(), global_bound(run.rounds)
     return best is not None and bound is not None and \

@@ -21,11 +21,12 @@ from ..linkage import Linkage
 from ..target import normalize
 from ..verify import verify
 from .options import SynthesisSettings
-from .ranking import best_valid, global_bound
+from .ranking import best_valid, distinct_valid, global_bound
 from .results import CandidateReport, MICPClass, MICPRound, SynthesisResult
 
 if TYPE_CHECKING:
     from ..constraints import DesignConstraint
+    from ..topology import Topology
 
 __all__ = ["Run", "Progress"]
 
@@ -55,6 +56,7 @@ class Run:
         self.conflict: tuple[tuple[DesignConstraint, ...], bool] | None = None
         self.micp_class: MICPClass | None = None
         self.micp_skipped: str | None = None
+        self.leaders: list[Topology] = []   # the incumbent stage's best topologies, fitted again by later passes
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.started
@@ -75,6 +77,15 @@ class Run:
                 "best_rms_rel": None if best is None else best.verification.error.rms_rel,
                 "bound": bound, "gap": self.rounds[-1].gap if self.rounds else None,
             })
+
+    def exact(self) -> bool:
+        """True once the run holds as many verified linkages of distinct topologies as it asks
+        for (``solutions``), each exact: rms_rel at most ``exact_rms_rel`` (by default tied to the
+        target's written precision, :func:`~linkage_micp.target.exact_tolerance`). No search can
+        then improve on them, and the run stops."""
+        tolerance = self.settings.options.exact_rms_rel
+        exact = [c for c in distinct_valid(self.candidates) if c.verification.error.rms_rel <= tolerance]
+        return len(exact) >= self.settings.solutions
 
     def timed(self, stage: str, seconds: float) -> None:
         self.times[stage] = self.times.get(stage, 0.0) + seconds
