@@ -75,3 +75,25 @@ def test_exact_rms_rel_zero_asks_the_micp_to_prove_an_exact_answer(monkeypatch):
     target = simulate(four_bar(), 10).end_effector_path
     result = synthesize(target, max_nodes=4, time_limit=20, exact_rms_rel=0.0, incumbent_work=WORK)
     assert reached == [False] and result.micp_skipped == "test"
+
+
+def test_an_exact_linkage_behind_a_smaller_inexact_answer_does_not_end_the_run():
+    """Run.exact judges the answers the run would return (by objective), not any candidate."""
+    from types import SimpleNamespace
+
+    from linkage_micp.references import random_linkage
+    from linkage_micp.synthesis.run import Run
+
+    def candidate(linkage, rms_rel, objective):
+        verification = SimpleNamespace(valid=True, error=SimpleNamespace(rms_rel=rms_rel))
+        return SimpleNamespace(linkage=linkage, verification=verification, objective=objective)
+
+    six = random_linkage(6, np.random.default_rng(0))
+    options = SimpleNamespace(exact_rms_rel=1e-10)
+    run = SimpleNamespace(settings=SimpleNamespace(options=options, solutions=1),
+                          candidates=[candidate(four_bar(), 2.6e-3, 5e-4), candidate(six, 1e-14, 6e-4)])
+    assert not Run.exact(run)
+    run.candidates[0].objective = 7e-4   # now the exact one is the answer
+    assert Run.exact(run)
+    run.settings.solutions = 2            # both answers must be exact
+    assert not Run.exact(run)

@@ -135,8 +135,8 @@ class SynthesisOptions:
     ``pieces``: S, breakpoints of the MICP's square bounds (Eq. upper). ``solver``: "highs"
     (all-linear MICP), "scip" (native SOS) or "gurobi". ``weight``: w, the cost of a node in the
     MICP's objective (None: that of :class:`~linkage_micp.model.MICPOptions`). ``mip_gap``: the
-    MICP's relative gap. ``incumbent_time``: seconds the incumbent engine may run (None: half of
-    the time limit with the MICP, all of it without); it only stops work. ``incumbent_work``:
+    MICP's relative gap. ``incumbent_time``: seconds the incumbent engine may run (None: the
+    whole time limit, with or without the MICP); it only stops work. ``incumbent_work``:
     the incumbent engine's budget, in starts fitted (None:
     :data:`~linkage_micp.incumbent.DEFAULT_WORK`), so that a seed gives the same answer on a fast
     and a loaded machine. ``cut_rounds``: extra MICP rounds of the verify-and-cut loop.

@@ -79,13 +79,16 @@ class Run:
             })
 
     def exact(self) -> bool:
-        """True once the run holds as many verified linkages of distinct topologies as it asks
-        for (``solutions``), each exact: rms_rel at most ``exact_rms_rel`` (by default tied to the
-        target's written precision, :func:`~linkage_micp.target.exact_tolerance`). No search can
-        then improve on them, and the run stops."""
+        """True once the answers the run would return (its best ``solutions`` verified linkages
+        of distinct topologies, by objective) are as many as it asks for and each exact: rms_rel
+        at most ``exact_rms_rel`` (by default tied to the target's written precision,
+        :func:`~linkage_micp.target.exact_tolerance`), and the run stops. An exact linkage that
+        ranks below an inexact one with fewer nodes (the objective's ``w`` per node) does not
+        count: the search may still find a better small one."""
+        answers = distinct_valid(self.candidates)[:self.settings.solutions]
         tolerance = self.settings.options.exact_rms_rel
-        exact = [c for c in distinct_valid(self.candidates) if c.verification.error.rms_rel <= tolerance]
-        return len(exact) >= self.settings.solutions
+        return len(answers) >= self.settings.solutions and \
+            all(c.verification.error.rms_rel <= tolerance for c in answers)
 
     def timed(self, stage: str, seconds: float) -> None:
         self.times[stage] = self.times.get(stage, 0.0) + seconds
