@@ -21,11 +21,12 @@ from ..linkage import Linkage
 from ..target import normalize
 from ..verify import verify
 from .options import SynthesisSettings
-from .ranking import best_valid, global_bound
+from .ranking import best_valid, distinct_valid, global_bound
 from .results import CandidateReport, MICPClass, MICPRound, SynthesisResult
 
 if TYPE_CHECKING:
     from ..constraints import DesignConstraint
+    from ..topology import Topology
 
 __all__ = ["Run", "Progress"]
 
@@ -55,6 +56,7 @@ class Run:
         self.conflict: tuple[tuple[DesignConstraint, ...], bool] | None = None
         self.micp_class: MICPClass | None = None
         self.micp_skipped: str | None = None
+        self.leaders: list[Topology] = []   # the incumbent stage's best topologies, fitted again by later passes
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.started
@@ -75,6 +77,18 @@ class Run:
                 "best_rms_rel": None if best is None else best.verification.error.rms_rel,
                 "bound": bound, "gap": self.rounds[-1].gap if self.rounds else None,
             })
+
+    def exact(self) -> bool:
+        """True once the answers the run would return (its best ``solutions`` verified linkages
+        of distinct topologies, by objective) are as many as it asks for and each exact: rms_rel
+        at most ``exact_rms_rel`` (by default tied to the target's written precision,
+        :func:`~linkage_micp.target.exact_tolerance`), and the run stops. An exact linkage that
+        ranks below an inexact one with fewer nodes (the objective's ``w`` per node) does not
+        count: the search may still find a better small one."""
+        answers = distinct_valid(self.candidates)[:self.settings.solutions]
+        tolerance = self.settings.options.exact_rms_rel
+        return len(answers) >= self.settings.solutions and \
+            all(c.verification.error.rms_rel <= tolerance for c in answers)
 
     def timed(self, stage: str, seconds: float) -> None:
         self.times[stage] = self.times.get(stage, 0.0) + seconds
