@@ -36,23 +36,17 @@ Model names (for ``extra`` callbacks; every quantity is in normalized units, a u
   ``m.transmission``, ``m.residual``; objective ``m.error``.
 
 Free timing (``timing="free"``, ``docs/timing.md``): the rows are ordered points and the crank
-angles ``t_0 <= ... <= t_{T-1} <= t_0 + 2*pi`` are variables too. The Ipopt bridge takes
-quadratic expressions only, so the turn ``phi_d = t_d - t_0`` from sample 0 is written by its
-half angle, a unit vector ``(a_d, b_d) = (cos(phi_d/2), sin(phi_d/2))`` with ``b_d >= 0``
-(``phi_d`` in ``[0, 2*pi]``), the rotation by its double-angle formulas, and the order as
-``a_d <= a_{d-1}`` (``cos`` decreases on ``[0, pi]``), all exact:
-
-- ``a_d^2 + b_d^2 = 1``, ``C_d = a_d^2 - b_d^2``, ``S_d = 2 a_d b_d`` (``cos phi_d``, ``sin phi_d``);
-- ``N_m^d - c = R(direction * phi_d) (N_m^0 - c)``, bilinear in ``(C_d, S_d)`` and ``N_m^0 - c``;
-- ``a_d <= a_{d-1}`` for ``d >= 2``.
-
-Names: ``m.LATER`` samples ``1..T-1``; ``m.half[d, k]`` (``a_d``, ``b_d``), ``m.turn[d, k]`` (``C_d``, ``S_d``);
-parameter ``m.direction``; constraints ``m.half_unit``, ``m.turn_angle``, ``m.crank_pin``, ``m.crank_order``.
+angles are variables too, ordered within one turn, and the model carries check poses spread over
+the whole turn (rods and non-singularity, no error term) so that the answer stays assembled and
+non-singular between clustered samples; that part of the model, with its names, is
+:mod:`linkage_micp.refine_free`'s. The rods, fixed pivots and non-singularity constraints are
+indexed by ``m.POSE``: the samples ``m.D``, then (free timing) the check poses ``m.CHECK``.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 
@@ -65,6 +59,7 @@ from .kinematics import TrajectoryError, crank_angles, signed_area, simulate, tr
 from .linkage import FIXED, Linkage
 from .blocks.mechanism import Mechanism
 from .nlp import NLPResult, solve_nlp
+from .refine_free import CHECK_ROUNDS, add_free_crank, check_turns, initialize_angles, pose_angles, violated_turns
 from .target import Normalization, check_target, normalize
 from .timing import MatchedTiming, check_timing, match_timing
 
@@ -84,6 +79,10 @@ because the start is already good: with Ipopt's default ``mu_init = 0.1`` the ba
 the feasible region, and Ipopt leaves even an exact solution for a worse local optimum (measured
 on the four-bar of the tests: from the exact geometry it ended at rms_rel 2e-3).
 """
+
+
+_LEAST_SOLVE = 0.5
+"""Seconds of Ipopt CPU time a solve gets however little of :func:`refine`'s budget is left."""
 
 
 @dataclass(frozen=True)
@@ -132,37 +131,6 @@ def _crank_radius_rule(m):
     return sum((m.N[pe.value(m.motor_node), 0, k] - m.c[k]) ** 2 for k in m.XY) == m.mechanism.r**2
 
 
-def _half_unit_rule(m, d):
-    """``a_d^2 + b_d^2 = 1``: the half turn from sample 0 is a unit vector."""
-    return m.half[d, 0] ** 2 + m.half[d, 1] ** 2 == 1.0
-
-
-def _turn_angle_rule(m, d, k):
-    """``C_d = a_d^2 - b_d^2``, ``S_d = 2 a_d b_d``: the turn ``phi_d`` from its half angle."""
-    a, b = m.half[d, 0], m.half[d, 1]
-    return m.turn[d, k] == (a * a - b * b if k == 0 else 2.0 * a * b)
-
-
-def _half_bounds(m, d, k):
-    """``a_d`` in ``[-1, 1]``, ``b_d`` in ``[0, 1]`` (half angles in ``[0, pi]``)."""
-    return (-1.0, 1.0) if k == 0 else (0.0, 1.0)
-
-
-def _crank_pin_rule(m, d, k):
-    """``N_m^d - c = R(direction * phi_d) (N_m^0 - c)``."""
-    mo = pe.value(m.motor_node)
-    u, v = m.N[mo, 0, 0] - m.c[0], m.N[mo, 0, 1] - m.c[1]
-    cos, sin = m.turn[d, 0], m.direction * m.turn[d, 1]
-    return m.N[mo, d, k] - m.c[k] == (cos * u - sin * v if k == 0 else sin * u + cos * v)
-
-
-def _crank_order_rule(m, d):
-    """``a_d <= a_{d-1}``: the half angles, so the crank angles, do not decrease."""
-    if d == m.LATER.first():
-        return pe.Constraint.Skip
-    return m.half[d, 0] <= m.half[d - 1, 0]
-
-
 def _rod_length_rule(m, p, i, d):
     """``|N_i^d - N_p^d|^2 = L_pi^2``."""
     return sum((m.N[i, d, k] - m.N[p, d, k]) ** 2 for k in m.XY) == m.L[p, i] ** 2
@@ -192,21 +160,25 @@ def _error_rule(m):
 
 
 def build_refine_model(linkage: Linkage, target: np.ndarray, *, min_transmission_angle: float, box: float | None,
-                       min_length: float, timing: str = "timed", frame: Normalization | None = None
-                       ) -> pe.ConcreteModel:
+                       min_length: float, timing: str = "timed", frame: Normalization | None = None,
+                       checks: ArrayLike = ()) -> pe.ConcreteModel:
     """The Eq. NLP model for ``linkage``'s topology and a normalized ``target`` ``(T, 2)``.
 
     ``linkage`` must already be in normalized units; its geometry sets ``m.motor_node``,
     ``m.step`` (``direction * 2*pi/T``) and the orientations, not the variables' values.
-    ``timing="free"`` replaces the fixed crank steps by ordered angle variables (module docstring).
+    ``timing="free"`` replaces the fixed crank steps by ordered angle variables and adds
+    check poses at the turns ``checks`` (radians from sample 0) for the whole turn
+    (:mod:`linkage_micp.refine_free`, e.g. its ``check_turns()``).
     ``box`` bounds every coordinate of ``m.N`` and ``m.c`` to ``[-box, box]``; ``min_length``
     is the lower bound of the crank radius ``m.mechanism.r`` and of ``m.L``. ``frame`` (default:
     the identity) is the normalization, ``m.scale`` and ``m.offset``.
     """
     count, samples = len(linkage.nodes), len(target)
+    checks = np.empty(0) if check_timing(timing) == "timed" else np.asarray(checks, dtype=float)
     dyads = [(i, *pair) for i, pair in enumerate(linkage.parent_indices) if pair is not None]
     m = pe.ConcreteModel(name="refine")
     m.D = pe.RangeSet(0, samples - 1)
+    m.POSE = pe.RangeSet(0, samples + len(checks) - 1)
     m.NODE = pe.RangeSet(0, count - 1)
     m.XY = pe.Set(initialize=[0, 1], ordered=True)
     m.ROD = pe.Set(dimen=2, initialize=linkage.rods, ordered=True)
@@ -225,7 +197,7 @@ def build_refine_model(linkage: Linkage, target: np.ndarray, *, min_transmission
         m.D, m.XY, initialize={(d, k): float(target[d, k]) for d in range(samples) for k in (0, 1)}
     )
     frame = Normalization(scale=1.0, offset=(0.0, 0.0)) if frame is None else frame
-    m.mechanism = Mechanism(nodes=count, samples=samples, box=box, kinds=[n.kind for n in linkage.nodes],
+    m.mechanism = Mechanism(nodes=count, samples=samples + len(checks), box=box, kinds=[n.kind for n in linkage.nodes],
                             motor=linkage.motor_index, end_effector=linkage.end_effector_index,
                             rods=list(linkage.rods), min_length=min_length, scale=frame.scale,
                             offset=tuple(frame.offset))
@@ -236,39 +208,17 @@ def build_refine_model(linkage: Linkage, target: np.ndarray, *, min_transmission
     m.offset = pe.Param(m.XY, initialize={k: float(frame.offset[k]) for k in (0, 1)})
     m.e = pe.Var(m.D, m.XY)
 
-    if check_timing(timing) == "timed":
+    if timing == "timed":
         m.crank_step = pe.Constraint(m.D, m.XY, rule=_crank_step_rule)
     else:
-        _add_free_crank(m, linkage.motor.direction)
+        add_free_crank(m, linkage.motor.direction, checks)
     m.crank_radius = pe.Constraint(rule=_crank_radius_rule)
-    m.rod_length = pe.Constraint(m.ROD, m.D, rule=_rod_length_rule)
-    m.fixed_pivot = pe.Constraint(m.FIXED, m.D, m.XY, rule=_fixed_pivot_rule)
-    m.transmission = pe.Constraint(m.DYAD, m.D, rule=_transmission_rule)
+    m.rod_length = pe.Constraint(m.ROD, m.POSE, rule=_rod_length_rule)
+    m.fixed_pivot = pe.Constraint(m.FIXED, m.POSE, m.XY, rule=_fixed_pivot_rule)
+    m.transmission = pe.Constraint(m.DYAD, m.POSE, rule=_transmission_rule)
     m.residual = pe.Constraint(m.D, m.XY, rule=_residual_rule)
     m.error = pe.Objective(rule=_error_rule, sense=pe.minimize)
     return m
-
-
-def _add_free_crank(m: pe.ConcreteModel, direction: int) -> None:
-    """The ordered crank angles of free timing (module docstring) on model ``m``."""
-    m.LATER = pe.RangeSet(1, m.D.last())
-    m.direction = pe.Param(initialize=direction)
-    m.half = pe.Var(m.LATER, m.XY, bounds=_half_bounds)
-    m.turn = pe.Var(m.LATER, m.XY, bounds=(-1.0, 1.0))
-    m.half_unit = pe.Constraint(m.LATER, rule=_half_unit_rule)
-    m.turn_angle = pe.Constraint(m.LATER, m.XY, rule=_turn_angle_rule)
-    m.crank_pin = pe.Constraint(m.LATER, m.XY, rule=_crank_pin_rule)
-    m.crank_order = pe.Constraint(m.LATER, rule=_crank_order_rule)
-
-
-def _initialize_angles(m: pe.ConcreteModel, angles: np.ndarray) -> None:
-    """Start values of the half angles and turns from crank angles ``(T,)`` (free timing)."""
-    for d in m.LATER:
-        phi = float(angles[d] - angles[0])
-        for k, value in enumerate((math.cos(phi / 2), math.sin(phi / 2))):
-            m.half[d, k].set_value(value, skip_validation=True)
-        for k, value in enumerate((math.cos(phi), math.sin(phi))):
-            m.turn[d, k].set_value(value, skip_validation=True)
 
 
 def _initial_positions(linkage: Linkage, angles: np.ndarray) -> np.ndarray:
@@ -306,6 +256,20 @@ def _check_initial_positions(initial: ArrayLike, shape: tuple[int, int, int]) ->
             f"(samples, nodes, xy), got shape {array.shape}"
         )
     return array
+
+
+def _start_positions(linkage: Linkage, angles: np.ndarray, initial: ArrayLike | None, frame: Normalization,
+                     checks: np.ndarray) -> np.ndarray:
+    """Start positions ``(T + C, K, 2)`` of every pose (normalized units): ``initial``
+    (caller's units) at the samples when given, else ``linkage`` simulated there
+    (:func:`_initial_positions`); simulated at the check poses (turns ``checks``) of free timing
+    (:func:`~linkage_micp.refine_free.pose_angles`)."""
+    if initial is None:
+        return _initial_positions(linkage, pose_angles(angles, checks))
+    given = frame.to_unit(_check_initial_positions(initial, (len(angles), len(linkage.nodes), 2)))
+    if not len(checks):
+        return given
+    return np.concatenate([given, _initial_positions(linkage, pose_angles(angles, checks))[len(angles):]])
 
 
 def _initialize(m: pe.ConcreteModel, linkage: Linkage, positions: np.ndarray) -> None:
@@ -354,31 +318,35 @@ def _refine_once(
     timing: str,
     closed: bool,
     fix_angles: bool = False,
+    checks: np.ndarray = np.empty(0),
+    deadline: float = math.inf,
 ) -> tuple[pe.ConcreteModel, NLPResult, Linkage]:
     """One Ipopt solve of Eq. NLP for ``linkage`` (caller's units) with its own crank direction.
 
     ``unit_target`` is the target in the normalized units of ``frame``. With free timing the
     start is at the matched angles of ``linkage`` (:func:`~linkage_micp.timing.match_timing`),
-    and ``fix_angles`` keeps the angles there.
+    and ``fix_angles`` keeps the angles there; check poses at the turns ``checks`` from sample 0
+    (:mod:`linkage_micp.refine_free`, free timing only). Ipopt's ``max_cpu_time`` is cut to what
+    is left before ``deadline`` (``time.perf_counter()``; at least :data:`_LEAST_SOLVE` s).
 
     Returns the solved model, the Ipopt result and the rebuilt linkage in the caller's units.
     """
     normalized = frame.linkage_to_unit(linkage)
-    shape = (len(unit_target), len(linkage.nodes), 2)
     angles = (crank_angles(len(unit_target)) if timing == "timed"
               else match_timing(normalized, unit_target, closed=closed).angles)
-    positions = (_initial_positions(normalized, angles) if initial_positions is None
-                 else frame.to_unit(_check_initial_positions(initial_positions, shape)))
+    positions = _start_positions(normalized, angles, initial_positions, frame, checks)
     m = build_refine_model(normalized, unit_target, min_transmission_angle=min_transmission_angle, box=box,
-                           min_length=min_length, timing=timing, frame=frame)
+                           min_length=min_length, timing=timing, frame=frame, checks=checks)
     _initialize(m, normalized, positions)
     if timing == "free":
-        _initialize_angles(m, angles)
+        initialize_angles(m, angles)
         for var in (*m.half.values(), *m.turn.values()) if fix_angles else ():
             var.fix()
     if extra is not None:
         extra(m)
-    result = solve_nlp(m, ipopt_options)
+    seconds = max(_LEAST_SOLVE, min(float(ipopt_options.get("max_cpu_time", math.inf)),
+                                    deadline - time.perf_counter()))
+    result = solve_nlp(m, {**ipopt_options, "max_cpu_time": seconds})
     return m, result, frame.linkage_to_user(_solution_linkage(m, normalized))
 
 
@@ -398,6 +366,8 @@ def _settle_angles(start: Linkage, initial: ArrayLike | None, target: np.ndarray
     error (a block-coordinate descent: geometry, then angles). Returns the joint solve's start."""
     best = _verify(start, target, "free", common["closed"]).sum_sq
     for _ in range(FREE_ROUNDS):
+        if time.perf_counter() > common["deadline"]:
+            break
         _, _, refined = _refine_once(start, unit_target, frame, initial_positions=initial, fix_angles=True,
                                      **common)
         error = _verify(refined, target, "free", common["closed"]).sum_sq
@@ -452,13 +422,19 @@ def refine(
     MICP's node positions (the opposite direction always starts from simulation); by default
     the linkage is simulated at the samples and a node that does not assemble at a sample
     starts where it is at the nearest sample where it does. ``ipopt_options`` override
-    :data:`DEFAULT_REFINE_IPOPT_OPTIONS`.
+    :data:`DEFAULT_REFINE_IPOPT_OPTIONS`; their ``max_cpu_time`` bounds the whole call (each
+    solve gets what is left of it), however many solves free timing makes.
 
     ``timing="free"`` (``docs/timing.md``): the rows are ordered points; the crank angle of each
     sample is a variable too, in order within one turn in the motor's turning sense, started
     from the input's matched angles; the errors are those of
     :func:`~linkage_micp.timing.match_timing` (``closed`` says whether the curve closes, for its
-    shape distances). The refined linkage's crank angle 0 is at sample 0.
+    shape distances). The refined linkage's crank angle 0 is at sample 0. When the answer locks
+    or drops below ``min_transmission_angle`` between the samples (clustered matched angles leave
+    stretches of the turn unchecked), it is solved again with
+    check poses over the whole turn, uniform ones and then where it still fails, for up to
+    :data:`~linkage_micp.refine_free.CHECK_ROUNDS` more solves (:mod:`linkage_micp.refine_free`),
+    and an answer that holds over the whole turn is preferred.
     """
     target = check_target(target)
     check_timing(timing)
@@ -478,23 +454,30 @@ def refine(
         starts.append((replace(linkage, motor=flipped), None))
     error_before = _verify(linkage, target, timing, closed).sum_sq
     common = dict(min_transmission_angle=min_transmission_angle, box=box, min_length=min_length,
-                  extra=extra, ipopt_options=options, timing=timing, closed=closed)
+                  extra=extra, ipopt_options=options, timing=timing, closed=closed,
+                  deadline=time.perf_counter() + float(options["max_cpu_time"]))
     results = []
     for start, initial in starts:
         if timing == "free":
             start, initial = _settle_angles(start, initial, target, unit_target, frame, common)
-        m, result, refined = _refine_once(start, unit_target, frame, initial_positions=initial, **common)
-        after = _verify(refined, target, timing, closed)
-        results.append(
-            RefineResult(
-                linkage=refined,
-                nlp=result,
-                objective=result.objective * frame.scale**2,
-                error_before=error_before,
-                error_after=after.sum_sq,
-                verification=after,
-                success=result.success and after.assembles,
-                model=m,
-            )
-        )
-    return min(results, key=lambda r: (not r.success, r.error_after))
+        checks = np.empty(0)
+        for _ in range(1 + (CHECK_ROUNDS if timing == "free" else 0)):
+            m, result, refined = _refine_once(start, unit_target, frame, initial_positions=initial, checks=checks,
+                                              **common)
+            after = _verify(refined, target, timing, closed)
+            results.append(RefineResult(linkage=refined, nlp=result, objective=result.objective * frame.scale**2,
+                                        error_before=error_before, error_after=after.sum_sq, verification=after,
+                                        success=result.success and after.assembles, model=m))
+            if _whole_turn(after, min_transmission_angle) or time.perf_counter() > common["deadline"]:
+                break
+            checks = np.union1d(checks if len(checks) else check_turns(),
+                                violated_turns(refined, math.sin(min_transmission_angle)))
+    return min(results, key=lambda r: (not r.success, timing == "free" and not _whole_turn(r.verification,
+                                                                                        min_transmission_angle),
+                                       r.error_after))
+
+
+def _whole_turn(error: TrajectoryError | MatchedTiming, min_transmission_angle: float) -> bool:
+    """The linkage assembles over the whole dense cycle and its transmission angle stays at least
+    ``min_transmission_angle`` there (not only at the samples)."""
+    return error.assembles and error.min_sin_angle >= math.sin(min_transmission_angle)

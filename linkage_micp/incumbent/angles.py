@@ -26,11 +26,26 @@ import math
 
 import numpy as np
 
-__all__ = ["MIN_GAP", "grid_weights", "grid_angles", "logits", "arc_length_angles"]
+from ..target import resample_arc_length
+
+__all__ = ["MIN_GAP", "CHECKS", "TIMED_SHARE", "check_angles", "grid_weights", "grid_angles", "logits", "arc_length_angles", "start_timings"]
 
 MIN_GAP = 1e-9
 """Smallest gap (a fraction of the turn) :func:`logits` gives two samples at equal angles: the
 softmax never reaches 0."""
+
+
+CHECKS = 36
+"""Fixed crank angles, 10 degrees apart, that a free-timing fit's grid carries after the samples
+(:func:`check_angles`): the samples' angles cluster where the end effector moves slowly, and a
+grid between samples only (which moves with them) leaves long stretches of the turn where the
+fit may lock or pass a singular pose. Fixed ones cannot be pushed away from a singular stretch.
+Assembly, the singularity penalty and the design constraints' penalties hold there too."""
+
+TIMED_SHARE = 0.5
+"""Share of a free-timing fit's starts at the timed angles ``2*pi*d/T`` (:func:`start_timings`):
+the timed problem is the free one with those angles, so these starts are the timed fit's own,
+and free timing searches everything timed timing does (at half its starts)."""
 
 
 def grid_weights(samples: int, substeps: int) -> np.ndarray:
@@ -70,3 +85,25 @@ def arc_length_angles(target: np.ndarray) -> np.ndarray:
     steps = np.diff(np.vstack([target, target[:1]]), axis=0)
     lengths = np.hypot(steps[:, 0], steps[:, 1])
     return 2 * math.pi * np.concatenate([[0.0], np.cumsum(lengths[:-1])]) / lengths.sum()
+
+
+def check_angles(timing: str, count: int = CHECKS) -> np.ndarray:
+    """The fixed check angles of a fit's grid (:data:`CHECKS`): ``count`` angles uniform over the
+    turn, half a step off the samples' first angle 0, under free timing; none when timed (the
+    timed grid is uniform already)."""
+    if timing == "timed":
+        return np.empty(0)
+    return 2 * math.pi * (np.arange(count) + 0.5) / count
+
+
+def start_timings(target: np.ndarray, count: int) -> list[tuple[tuple[np.ndarray, np.ndarray], int]]:
+    """The start timings of a free-timing fit of ``target`` ``(T, 2)`` with ``count`` starts, each
+    ``((reference, angles), share)``: starts aligned onto ``reference`` ``(T, 2)`` with sample angles
+    ``angles`` ``(T,)``. The timed ones (the target itself at ``2*pi*d/T``, :data:`TIMED_SHARE` of
+    the starts) and the drawn ones (the target resampled uniformly in arc length, at the angles
+    uniform in arc length, :func:`arc_length_angles`: a curve traced at constant speed)."""
+    samples = len(target)
+    timed = int(round(TIMED_SHARE * count))
+    drawn = (resample_arc_length(target, samples, closed=True), arc_length_angles(target))
+    uniform = (target, 2 * math.pi * np.arange(samples) / samples)
+    return [(timing, share) for timing, share in ((uniform, timed), (drawn, count - timed)) if share > 0]

@@ -165,7 +165,10 @@ def find_incumbents(
     ``timing="free"`` (``docs/timing.md``): the rows are ordered points, the fits choose their
     crank angles (:func:`fit_topology`, ``timing`` and ``closed`` passed on), and candidates are
     scored at their matched angles (:func:`~linkage_micp.timing.match_timing`), as verification
-    scores them; the ``refine`` hook should then refine under free timing too.
+    scores them; the ``refine`` hook should then refine under free timing too. A free-timing
+    refinement costs several solves (settling the angles, check poses), as much as many fits,
+    so under free timing it waits until every topology has been fitted once (the end of round 0)
+    and a topology's fits are refined when they beat every *other* topology's candidate.
 
     The budget is counted in work: a fit starts only while fewer than ``work`` starts
     (``n_starts`` times the crank directions, summed over the fits so far) have been fitted, and
@@ -201,8 +204,12 @@ def find_incumbents(
         fits = fit_topology(topologies[index], target, n_starts=starts, rng=rng, timing=timing, closed=closed,
                             **fit_options)
         spent += starts * directions
-        leader = min(best.values(), key=lambda c: c.rank_key, default=None)
-        found = _best_candidate(fits, scoring, evaluate, refine, refine_top, leader)
+        if timing == "free":        # refinement waits for round 0 and races the other topologies
+            hook = refine if round_ > 0 or len(best.keys() - {index}) + 1 >= len(topologies) else None
+            leader = min((c for i, c in best.items() if i != index), key=lambda c: c.rank_key, default=None)
+        else:
+            hook, leader = refine, min(best.values(), key=lambda c: c.rank_key, default=None)
+        found = _best_candidate(fits, scoring, evaluate, hook, refine_top, leader)
         if found is not None and (index not in best or found.rank_key < best[index].rank_key):
             best[index] = found
         return sum(not c.rank_key[0] and c.rms_rel <= tolerance for c in best.values()) < exact_needed

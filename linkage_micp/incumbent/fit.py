@@ -22,10 +22,10 @@ from numpy.typing import ArrayLike
 from ..errors import LinkageFormatError, OptionsError
 from ..kinematics import crank_angles
 from ..linkage import FIXED, Linkage
-from ..target import Normalization, check_target, resample_arc_length
+from ..target import Normalization, check_target
 from ..timing import MatchedTiming, check_timing, match_timing
 from ..topology import Topology
-from .angles import arc_length_angles, logits
+from .angles import check_angles, logits, start_timings
 from .least_squares import levenberg_marquardt
 from .problem import Penalty, Problem, forward, residuals
 from .starts import aligned_starts, orientations
@@ -228,10 +228,10 @@ def fit_topology(
 
     ``timing="free"`` (``docs/timing.md``): the rows of ``target`` are ordered points and the
     sample angles are variables of the fit, monotone by construction
-    (:mod:`~linkage_micp.incumbent.angles`). The starts are aligned onto the target resampled
-    uniformly in arc length (:func:`~linkage_micp.target.resample_arc_length`), with the sample
-    angles uniform in arc length
-    (:func:`~linkage_micp.incumbent.angles.arc_length_angles`). The ``settle`` best fits (by
+    (:mod:`~linkage_micp.incumbent.angles`). Half of the starts are the timed fit's (aligned
+    onto the target, the angles ``2*pi*d/T``), half are aligned onto the target resampled
+    uniformly in arc length, with the angles uniform in arc length
+    (:func:`~linkage_micp.incumbent.angles.start_timings`). The ``settle`` best fits (by
     their own residual) are matched (:func:`~linkage_micp.timing.match_timing`, ``closed``),
     then settled by up to ``settle_rounds`` rounds of refitting from the matched angles
     (:func:`_settle`), and only they are returned, ranked by their matched error.
@@ -256,7 +256,7 @@ def fit_topology(
     if len(setup.pivots) > topology.kinds.count(FIXED):
         return []
     problem = Problem(topology, target, crank_angles(len(target) * substeps), substeps, min_sin, 0.0, box,
-                       tuple(setup.penalties), penalty_weight, timing)
+                       tuple(setup.penalties), penalty_weight, timing, check_angles(timing))
     starts = _initial(problem, screen * race * n_starts * len(directions), directions, rng, setup)
     cost = np.sum(_evaluate(problem, starts) ** 2, axis=1)
     best = np.argsort(np.where(np.isfinite(cost), cost, np.inf))[: race * n_starts * len(directions)]
@@ -280,17 +280,20 @@ def fit_topology(
 def _initial(problem: Problem, count: int, directions: Sequence[int], rng: np.random.Generator,
              setup: FitSetup) -> _Starts:
     """``count`` aligned starts (:func:`~linkage_micp.incumbent.starts.aligned_starts`). Under
-    free timing they are aligned onto the target resampled uniformly in arc length (a closed
-    curve), and their gap logits are those of the angles uniform in arc length (the last logit
-    frozen, :mod:`~linkage_micp.incumbent.angles`)."""
+    free timing each of :func:`~linkage_micp.incumbent.angles.start_timings` gets its share: the
+    starts are aligned onto its reference curve and their gap logits are those of its angles
+    (the last logit frozen, :mod:`~linkage_micp.incumbent.angles`)."""
     topology, target = problem.topology, problem.target
-    reference = target if problem.timing == "timed" else resample_arc_length(target, len(target), closed=True)
-    x, direction, frozen = aligned_starts(topology, reference, count, directions, rng, setup, problem.min_sin)
-    if problem.timing == "free":
-        z = np.broadcast_to(logits(arc_length_angles(target)[None]), (len(x), len(target)))
-        x = np.concatenate([x, z], axis=1)
-        frozen = np.concatenate([frozen, np.arange(len(target))[None, :].repeat(len(x), 0) == len(target) - 1],
-                                axis=1)
+    if problem.timing == "timed":
+        x, direction, frozen = aligned_starts(topology, target, count, directions, rng, setup, problem.min_sin)
+        return _Starts(x, direction, orientations(topology, x), frozen)
+    parts = []
+    for (reference, angles), share in start_timings(target, count):
+        x, direction, frozen = aligned_starts(topology, reference, share, directions, rng, setup, problem.min_sin)
+        z = np.broadcast_to(logits(angles[None]), (len(x), len(target)))
+        last = np.arange(len(target))[None, :].repeat(len(x), 0) == len(target) - 1
+        parts.append((np.concatenate([x, z], axis=1), direction, np.concatenate([frozen, last], axis=1)))
+    x, direction, frozen = (np.concatenate(p) for p in zip(*parts))
     return _Starts(x, direction, orientations(topology, x[:, :problem.geometry]), frozen)
 
 

@@ -16,7 +16,7 @@ derivatives) is :mod:`linkage_micp.kinematics.core`'s.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -74,6 +74,7 @@ class Problem:
     penalties: tuple[Penalty, ...] = ()
     penalty_weight: float = 0.0
     timing: str = "timed"       # "free": the sample angles are the gap logits after the geometry
+    checks: np.ndarray = field(default_factory=lambda: np.empty(0))   # free: fixed angles after the grid
 
     @property
     def geometry(self) -> int:
@@ -83,15 +84,19 @@ class Problem:
 
     def grid(self, x: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """The fitting grid's crank angles of the parameters ``x``: ``angles`` (timed), else
-        ``(B, G)`` from the gap logits (:func:`~linkage_micp.incumbent.angles.grid_angles`) and,
-        with ``jacobian``, their derivatives ``(B, G, P)`` (None under timed timing)."""
+        ``(B, G)`` from the gap logits (:func:`~linkage_micp.incumbent.angles.grid_angles`), then
+        the fixed ``checks`` (free timing: angles spread over the whole turn whatever the sample
+        angles, where assembly and the penalties hold too, :data:`~linkage_micp.incumbent.angles.CHECKS`)
+        and, with ``jacobian``, their derivatives ``(B, G, P)`` (None under timed timing; 0 at the
+        checks)."""
         if self.timing == "timed":
             return self.angles, None
         angles, d_logits = grid_angles(x[:, self.geometry:], self.substeps, jacobian)
+        angles = np.concatenate([angles, np.broadcast_to(self.checks, (len(x), len(self.checks)))], axis=1)
         if d_logits is None:
             return angles, None
         d = np.zeros((*angles.shape, x.shape[1]))
-        d[..., self.geometry:] = d_logits
+        d[:, :d_logits.shape[1], self.geometry:] = d_logits
         return angles, d
 
 
@@ -218,8 +223,9 @@ def residuals(problem: Problem, x: np.ndarray, direction: np.ndarray, orientatio
     angles, d_angles = problem.grid(x, jacobian) if angles is None else (angles, None)
     paths, sines, d_paths, d_sines = forward(problem, x, direction, orientation, angles, jacobian, d_angles)
     ee, step = problem.topology.end_effector, problem.substeps
-    parts = [(paths[ee][:, ::step] - problem.target).reshape(len(x), -1)]
-    d_parts = [d_paths[ee][:, ::step].reshape(len(x), -1, x.shape[1])] if jacobian else []
+    grid = slice(0, len(problem.target) * step, step)       # the samples (the checks follow the grid)
+    parts = [(paths[ee][:, grid] - problem.target).reshape(len(x), -1)]
+    d_parts = [d_paths[ee][:, grid].reshape(len(x), -1, x.shape[1])] if jacobian else []
     if problem.penalties:
         seen = view(problem.topology, x, paths, d_paths, jacobian)
         for penalty in problem.penalties:

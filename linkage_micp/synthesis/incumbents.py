@@ -29,7 +29,7 @@ from .run import Run
 if TYPE_CHECKING:
     from ..constraints import DesignConstraint
 
-__all__ = ["incumbents", "refine_candidate", "REFINE_MARGIN", "REGION_MARGINS", "FIT_GRID"]
+__all__ = ["incumbents", "refine_candidate", "REFINE_MARGIN", "REGION_MARGINS", "FIT_GRID", "FREE_SIN_WEIGHT"]
 
 REFINE_MARGIN = math.radians(1.0)
 """Refinement enforces the minimum transmission angle plus this margin at the samples, so that
@@ -44,10 +44,20 @@ FIT_GRID = 36
 transmission angle above the default, and regions, when the target has fewer samples."""
 
 
-def _refiner(run: Run, constraints: Sequence[DesignConstraint], margin: float = 0.0
+FREE_SIN_WEIGHT = 10.0
+"""Weight of the fits' singularity penalty under free timing (1 when timed). The penalty is soft:
+on a drawing no small linkage traces exactly the fit trades it against the error, and under
+free timing refinement cannot mend that cheaply (its samples cluster; it needs check poses over
+the turn, :mod:`linkage_micp.refine_free`). On the 450-point trefoil (24 samples, K = 4, work
+200) weight 1 left the best fit at 4.0 degrees over the dense cycle (rejected), 10 held all
+three topologies' best fits at 5.0 degrees or more, the best at rms_rel 0.033."""
+
+
+def _refiner(run: Run, constraints: Sequence[DesignConstraint], margin: float = 0.0, deadline: float = math.inf
              ) -> Callable[[Linkage, np.ndarray], Any]:
     """Exact refinement with the run's minimum angle (plus margin) and ``constraints`` (regions
-    tightened by ``margin``, user units), never running Ipopt past the run's time limit."""
+    tightened by ``margin``, user units), never running Ipopt past the run's time limit nor
+    ``deadline`` (``time.perf_counter()``: the incumbent stage's end for its own hook)."""
     from ..constraints import refine_extra
     from ..refine import DEFAULT_REFINE_IPOPT_OPTIONS, refine
 
@@ -55,7 +65,8 @@ def _refiner(run: Run, constraints: Sequence[DesignConstraint], margin: float = 
 
     def within_time(linkage: Linkage, target: np.ndarray) -> Any:
         """One refinement, its Ipopt time capped by what is left of the run's time limit."""
-        seconds = max(1.0, min(float(DEFAULT_REFINE_IPOPT_OPTIONS["max_cpu_time"]), run.remaining()))
+        seconds = max(1.0, min(float(DEFAULT_REFINE_IPOPT_OPTIONS["max_cpu_time"]), run.remaining(),
+                               deadline - time.perf_counter()))
         return refine(linkage, target, min_transmission_angle=run.settings.min_transmission_angle + REFINE_MARGIN,
                       extra=extra, ipopt_options={"max_cpu_time": seconds}, **run.timing_keywords())
 
@@ -75,11 +86,13 @@ def _fit_options(run: Run) -> dict[str, Any]:
     """The incumbent engine's fit options of a run: its design constraints (stated on the fits),
     the minimum transmission angle plus :data:`REFINE_MARGIN` as the fits' ``min_sin``, and, when
     the angle is above the default or a region is given, a fitting grid of at least
-    :data:`FIT_GRID` angles so that both hold between the samples too."""
+    :data:`FIT_GRID` angles so that both hold between the samples too; under free timing the
+    singularity penalty weighs :data:`FREE_SIN_WEIGHT`."""
     angle = run.settings.min_transmission_angle
     dense = angle > DEFAULT_MIN_TRANSMISSION_ANGLE or any(c.regional for c in run.constraints)
     return dict(constraints=run.constraints, normalization=run.norm, min_sin=math.sin(angle + REFINE_MARGIN),
-                substeps=math.ceil(FIT_GRID / len(run.unit)) if dense else 1)
+                substeps=math.ceil(FIT_GRID / len(run.unit)) if dense else 1,
+                sin_weight=FREE_SIN_WEIGHT if run.free else 1.0)
 
 
 def incumbents(run: Run, budget: float) -> None:
@@ -92,7 +105,8 @@ def incumbents(run: Run, budget: float) -> None:
 
     start = time.perf_counter()
     found = find_incumbents(run.unit, run.settings.max_nodes, time_budget=budget, seed=run.settings.seed,
-                            refine=functools.partial(_refine_in_user_units, run, _refiner(run, run.constraints)),
+                            refine=functools.partial(_refine_in_user_units, run,
+                                                     _refiner(run, run.constraints, deadline=start + budget)),
                             admit=functools.partial(admits, run.constraints),
                             exact_needed=run.settings.solutions, work=run.settings.options.incumbent_work,
                             tolerance=run.settings.options.exact_rms_rel,
