@@ -460,15 +460,16 @@ def refine(
     for start, initial in starts:
         if timing == "free":
             start, initial = _settle_angles(start, initial, target, unit_target, frame, common)
-        checks = np.empty(0)
-        for _ in range(1 + (CHECK_ROUNDS if timing == "free" else 0)):
+        checks, solves = np.empty(0), 1 + (CHECK_ROUNDS if timing == "free" else 0)
+        for solve in range(solves):
             m, result, refined = _refine_once(start, unit_target, frame, initial_positions=initial, checks=checks,
                                               **common)
             after = _verify(refined, target, timing, closed)
             results.append(RefineResult(linkage=refined, nlp=result, objective=result.objective * frame.scale**2,
                                         error_before=error_before, error_after=after.sum_sq, verification=after,
                                         success=result.success and after.assembles, model=m))
-            if _whole_turn(after, min_transmission_angle) or time.perf_counter() > common["deadline"]:
+            if solve + 1 == solves or _whole_turn(after, min_transmission_angle) \
+                    or time.perf_counter() > common["deadline"]:
                 break
             checks = np.union1d(checks if len(checks) else check_turns(),
                                 violated_turns(refined, math.sin(min_transmission_angle)))
