@@ -224,7 +224,10 @@ def find_incumbents(
     ``timing="free"`` (``docs/timing.md``): the rows are ordered points, the fits choose their
     crank angles (:func:`fit_topology`, ``timing`` and ``closed`` passed on), and candidates are
     scored at their matched angles (:func:`~linkage_micp.timing.match_timing`), as verification
-    scores them; the ``refine`` hook should then refine under free timing too.
+    scores them; the ``refine`` hook should then refine under free timing too. A free-timing
+    refinement costs several solves (settling the angles, check poses), as much as many fits,
+    so under free timing it waits until every topology has been fitted once (the end of round 0)
+    and a topology's fits are refined when they beat every *other* topology's candidate.
 
     The budget is counted in work: a fit starts only while fewer than ``work`` starts
     (``n_starts`` times the crank directions, summed over the fits so far) have been fitted, and
@@ -320,10 +323,15 @@ class _Search:
     def _consume(self, job: FitJob, ranked: list[Candidate]) -> bool:
         """One fit's candidates, in the order of the search: the topology's best kept (refined
         when it leads, :func:`_best_candidate`). False when enough topologies are exact."""
-        leader = min(self.best.values(), key=lambda c: c.rank_key, default=None)
-        found, tried = _best_candidate(ranked, self.scoring, self.refine, self.refine_top, leader,
-                                       self.stopping.refine_below)
         index = job.index
+        if self.fit_options.get("timing") == "free":   # refinement waits for round 0 and races the others
+            others = [c for i, c in self.best.items() if i != index]
+            hook = self.refine if job.round_ > 0 or len(others) + 1 >= len(self.topologies) else None
+            leader = min(others, key=lambda c: c.rank_key, default=None)
+        else:
+            hook, leader = self.refine, min(self.best.values(), key=lambda c: c.rank_key, default=None)
+        found, tried = _best_candidate(ranked, self.scoring, hook, self.refine_top, leader,
+                                       self.stopping.refine_below)
         if found is not None and (index not in self.best or found.rank_key < self.best[index].rank_key):
             self.best[index] = found
             self.tried.discard(index)
