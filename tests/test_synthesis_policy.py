@@ -50,10 +50,14 @@ def test_the_pipeline_is_never_worse_than_the_incumbent_engine_alone(ellipse, mo
 
 def test_later_passes_refit_the_leaders_with_their_own_seeds(ellipse, monkeypatch):
     monkeypatch.setattr(api, "micp_stage", _quick_stall)
-    runs = [synthesize(ellipse, max_nodes=4, seed=3, incumbent_work=WORK, time_limit=12) for _ in range(2)]
-    passes = [{c.source: c.linkage.to_dict() for c in r.candidates if c.source.startswith("incumbent pass 2")}
+    runs = [synthesize(ellipse, max_nodes=4, seed=3, incumbent_work=WORK, time_limit=300) for _ in range(2)]
+    passes = [{c.source: c.linkage.to_dict() for c in r.candidates if c.source.startswith("incumbent pass")}
               for r in runs]
-    assert passes[0] and passes[0] == passes[1], "a pass is deterministic"
+    assert passes[0] and passes[0] == passes[1], "passes are deterministic"
+    assert runs[0].linkage.to_dict() == runs[1].linkage.to_dict()
+    numbers = {int(source.split()[2]) for source in passes[0]}
+    assert numbers == set(range(2, 2 + runs[0].settings.options.incumbent_passes)), \
+        "the passes are counted (incumbent_passes), not as many as the time allows"
     refitted = {Topology.of(c.linkage) for c in runs[0].candidates if c.source.startswith("incumbent pass")}
     assert len(refitted) <= LEADERS, "later passes fit the first pass's leaders only"
     assert len({pass_seed(3, n) for n in range(1, 6)} | {3}) == 6

@@ -129,12 +129,15 @@ def more_incumbents(run: Run) -> None:
     :attr:`Run.leaders` alone, :data:`MORE_STARTS` starts per crank direction doubled each
     round, the run's work budget each, seeded by :func:`pass_seed` (deterministic: a pass gives
     the same fits on any machine unless the time limit cuts it), each pass's best verified as
-    ``incumbent pass p #r``; until the time is spent (less than :data:`MORE_LEAST` s left
-    after the :data:`~linkage_micp.synthesis.micp_stage.RESERVE`) or the answer is exact."""
+    ``incumbent pass p #r``; at most ``incumbent_passes`` passes (a work count: the answer does
+    not depend on the machine's speed), stopped early when the time is spent (less than
+    :data:`MORE_LEAST` s left after the :data:`~linkage_micp.synthesis.micp_stage.RESERVE`) or
+    the answer is exact."""
     from .micp_stage import RESERVE
 
     number = 0
-    while run.leaders and not run.exact() and run.remaining() - RESERVE >= MORE_LEAST:
+    while number < run.settings.options.incumbent_passes and run.leaders and not run.exact() \
+            and run.remaining() - RESERVE >= MORE_LEAST:
         number += 1
         label = f"incumbent pass {number + 1}"
         run.note("incumbent", f"{label}: {run.remaining():.1f} s left; fitting the {len(run.leaders)} best "

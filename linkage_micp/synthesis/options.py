@@ -140,6 +140,10 @@ class SynthesisOptions:
     the incumbent engine's budget, in starts fitted (None:
     :data:`~linkage_micp.incumbent.DEFAULT_WORK`), so that a seed gives the same answer on a fast
     and a loaded machine. ``cut_rounds``: extra MICP rounds of the verify-and-cut loop.
+    ``incumbent_passes``: at most this many further passes of the incumbent engine over its
+    best topologies when the MICP leaves time and no certificate
+    (:func:`~linkage_micp.synthesis.incumbents.more_incumbents`): counted in passes, each of
+    ``incumbent_work`` starts, so that the answer does not depend on how many fit in the time.
     ``tolerance``: the relative distance of the verified objective to the bound at which the
     loop stops, certified. ``micp_options``: overrides of
     :class:`~linkage_micp.model.MICPOptions` fields (not ``max_nodes``, ``pieces``, ``weight``:
@@ -167,6 +171,8 @@ class SynthesisOptions:
     incumbent_work: int | None = knob(None, _maybe(lambda v: _integer(v) and v >= 1),
                                       "None or a positive integer (starts fitted)")
     cut_rounds: int = knob(2, lambda v: _integer(v) and v >= 0, "an integer >= 0 (extra MICP rounds)", report=False)
+    incumbent_passes: int = knob(4, lambda v: _integer(v) and v >= 0,
+                                 "an integer >= 0 (incumbent passes after the MICP)", report=False)
     tolerance: float = knob(1e-6, lambda v: _number(v) and v >= 0, "a finite number >= 0", report=False)
     micp_options: Mapping[str, Any] | None = knob(None, _micp_overrides, "None or a mapping of MICPOptions fields",
                                                   report=False)
