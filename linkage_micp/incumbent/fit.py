@@ -33,7 +33,7 @@ from .starts import aligned_starts, orientations
 if TYPE_CHECKING:
     from ..constraints import DesignConstraint
 
-__all__ = ["Fit", "FitSetup", "fit_topology", "SETTLE", "SETTLE_ROUNDS"]
+__all__ = ["Fit", "FitSetup", "fit_topology", "SETTLE", "SETTLE_ROUNDS", "ANGLE_BOX"]
 
 SETTLE = 2
 """Fits settled under free timing (:func:`fit_topology`'s ``settle``): the best by their own
@@ -44,6 +44,17 @@ at equal work (600), 2 in less time than 4 (16 s against 33 s, 24 s against 26 s
 SETTLE_ROUNDS = 2
 """Rounds of re-matching and refitting per settled fit (``settle_rounds``): each costs one
 :func:`~linkage_micp.timing.match_timing` and one fit to convergence per fit that improved."""
+
+ANGLE_BOX = 1000.0
+"""The soft ``box`` (:func:`fit_topology`, normalized units) of fits that hold a minimum
+transmission angle above the default (the pipeline's choice, ``synthesis.incumbents``). Far
+pivots are how a linkage keeps large transmission angles on a shape no small linkage traces: a
+rod 400 target sizes long moves its node almost on a line (a slider in the limit; the sagitta of
+a unit travel on a radius of 1000 is 1.3e-4). On the kidney curve at 30 degrees the plain
+multi-start fit of ``benchmarks/min_angle.py`` (no box) found a 5-node linkage (pivots 422 target
+sizes away, angle 72.9 degrees, rms_rel 1.35e-3) that the default box of 5 excludes: in 6 fits
+of 8 starts of its topology the best error meeting the angle was 0.0215 at box 5, 0.0056 at box
+50, 0.0015-0.0019 at box 1000."""
 
 _FIT_ELEMENTS = 2**20
 """Jacobian entries per node (starts times grid angles times parameters) evaluated at once

@@ -57,7 +57,7 @@ def _refiner(run: Run, constraints: Sequence[DesignConstraint], margin: float = 
         """One refinement, its Ipopt time capped by what is left of the run's time limit."""
         seconds = max(1.0, min(float(DEFAULT_REFINE_IPOPT_OPTIONS["max_cpu_time"]), run.remaining()))
         return refine(linkage, target, min_transmission_angle=run.settings.min_transmission_angle + REFINE_MARGIN,
-                      extra=extra, ipopt_options={"max_cpu_time": seconds}, **run.timing_keywords())
+                      extra=extra, ipopt_options={"max_cpu_time": seconds}, **_box(run), **run.timing_keywords())
 
     return within_time
 
@@ -71,15 +71,24 @@ def _refine_in_user_units(run: Run, refine: Callable[[Linkage, np.ndarray], Any]
     return dataclasses.replace(result, linkage=run.norm.linkage_to_unit(result.linkage))
 
 
+def _box(run: Run) -> dict[str, float]:
+    """The ``box`` keyword (normalized units) of the engine's fits and of refinement: their
+    defaults, or :data:`~linkage_micp.incumbent.fit.ANGLE_BOX` when the minimum angle is above
+    the default (far pivots keep the angle large)."""
+    from ..incumbent.fit import ANGLE_BOX
+
+    return {"box": ANGLE_BOX} if run.settings.min_transmission_angle > DEFAULT_MIN_TRANSMISSION_ANGLE else {}
+
+
 def _fit_options(run: Run) -> dict[str, Any]:
     """The incumbent engine's fit options of a run: its design constraints (stated on the fits),
-    the minimum transmission angle plus :data:`REFINE_MARGIN` as the fits' ``min_sin``, and, when
-    the angle is above the default or a region is given, a fitting grid of at least
-    :data:`FIT_GRID` angles so that both hold between the samples too."""
+    the minimum transmission angle plus :data:`REFINE_MARGIN` as the fits' ``min_sin``, the box
+    (:func:`_box`), and, when the angle is above the default or a region is given, a fitting grid
+    of at least :data:`FIT_GRID` angles so that both hold between the samples too."""
     angle = run.settings.min_transmission_angle
     dense = angle > DEFAULT_MIN_TRANSMISSION_ANGLE or any(c.regional for c in run.constraints)
     return dict(constraints=run.constraints, normalization=run.norm, min_sin=math.sin(angle + REFINE_MARGIN),
-                substeps=math.ceil(FIT_GRID / len(run.unit)) if dense else 1)
+                substeps=math.ceil(FIT_GRID / len(run.unit)) if dense else 1, **_box(run))
 
 
 def incumbents(run: Run, budget: float) -> None:
