@@ -1,7 +1,8 @@
 """A minimum transmission angle on shape targets: the pipeline against a plain multi-start fit.
 
-For each gallery target (``benchmarks/targets/gallery.json``), minimum angle (``--angles``,
-degrees) and node bound K (``--nodes``) two methods get ``--time`` seconds each:
+For each target (``--targets``: gallery targets of ``benchmarks/targets/gallery.json``, or the
+shapes of :data:`SHAPES`), minimum angle (``--angles``, degrees) and node bound K (``--nodes``)
+two methods get ``--time`` seconds each:
 
 - ``pipeline``: :func:`linkage_micp.synthesis.synthesize` with ``min_transmission_angle`` (the
   incumbent engine aims at the angle, refinement imposes it, verification checks it; the MICP
@@ -17,9 +18,15 @@ degrees) and node bound K (``--nodes``) two methods get ``--time`` seconds each:
 Both answers are scored by :func:`linkage_micp.verify.verify` with the same minimum angle (dense
 full cycle). ``ratio`` is the pipeline's rms_rel over the plain fit's (at most 1: no worse).
 
+The foot path of issue #11 is ``benchmarks/targets/foot_path.csv``: the digitized drawing
+``targets/digitized/foot_path.csv`` (ordered points, no timing; ``benchmarks/untimed.py``) resampled
+to :data:`FOOT_PATH_ROWS` rows equally spaced in arc length along the closed curve
+(:func:`~linkage_micp.target.resample_arc_length`), so row ``d`` is at crank angle ``2 pi d / T``:
+a constant-speed trace. ``--make-foot-path`` writes it.
+
 Usage::
 
-    python benchmarks/min_angle.py --targets heart kidney jansen --angles 20 30 --nodes 4 5 6
+    python benchmarks/min_angle.py --targets kidney heart foot_path --angles 20 30 --nodes 4 5 6
     python benchmarks/min_angle.py --targets heart --angles 20 --nodes 4 --time 60 --no-micp
 
 Writes ``benchmarks/results/min_angle/<variant>.{md,json}``.
@@ -36,19 +43,39 @@ from typing import Any
 import numpy as np
 from scipy.optimize import least_squares
 
-from _common import (command, finish_machine, gallery, machine, machine_line, table, timed, variant,
-                     write_results)
+from _common import (TARGETS, GalleryTarget, command, finish_machine, gallery, machine, machine_line, table,
+                     timed, variant, write_results)
 from linkage_micp.enumeration import topologies_up_to
 from linkage_micp.errors import LinkageFormatError
 from linkage_micp.kinematics import simulate
 from linkage_micp.linkage import Linkage
 from linkage_micp.synthesis import REFINE_MARGIN, synthesize
-from linkage_micp.target import normalize
+from linkage_micp.target import load_target, normalize, resample_arc_length
 from linkage_micp.topology import Topology
 from linkage_micp.verify import verify
 
 PENALTY = 10.0
 """Weight of the plain fit's transmission-angle hinge."""
+
+FOOT_PATH_ROWS = 20
+"""Rows of the timed foot-path target (as many as ``heart``)."""
+
+SHAPES = {"foot_path": TARGETS / "foot_path.csv"}
+"""Shape targets outside the gallery: name -> timed CSV."""
+
+
+def make_foot_path() -> None:
+    """Write ``targets/foot_path.csv``: the digitized foot path resampled (module docstring)."""
+    drawing = load_target(TARGETS / "digitized" / "foot_path.csv")
+    points = resample_arc_length(drawing, FOOT_PATH_ROWS, closed=True)
+    np.savetxt(SHAPES["foot_path"], points, delimiter=",", header="x,y", comments="", fmt="%.6f")
+
+
+def targets(names: list[str]) -> list[GalleryTarget]:
+    """The targets ``names``: shapes of :data:`SHAPES` and gallery targets, in the given order."""
+    shapes = {n: GalleryTarget(n, 0, 0, 0, "shape", load_target(SHAPES[n])) for n in names if n in SHAPES}
+    found = {g.name: g for g in gallery([n for n in names if n not in SHAPES])}
+    return [shapes[n] if n in shapes else found[n] for n in names]
 
 
 def _linkage(topology: Topology, p: np.ndarray) -> Linkage | None:
@@ -141,11 +168,15 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--time", type=float, default=120.0, help="seconds per method and case")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-micp", action="store_true", help="the pipeline without its MICP stage")
+    parser.add_argument("--make-foot-path", action="store_true", help="write targets/foot_path.csv and stop")
     args = parser.parse_args(argv)
+    if args.make_foot_path:
+        make_foot_path()
+        return 0
     args.command = command("min_angle.py", argv)
     info = machine()
     rows = []
-    for target in gallery(args.targets):
+    for target in targets(args.targets):
         for angle in args.angles:
             for k in args.nodes:
                 row = {"target": target.name, "T": len(target.points), **run_case(target.points, k, angle, args)}

@@ -13,7 +13,9 @@ part of the paper's exact problem (Eq. NLP); here it is fitted by least squares:
 - residuals: the end-effector error ``E(t_d) - target_d`` at the ``T`` crank steps
   ``t_d = 2*pi*d/T`` (the objective of Eq. NLP); the design constraints' penalties on the
   fitting grid (:data:`Penalty`: regions, rod limits; from the start); a soft box
-  ``max(0, |x_j| - box)`` on every coordinate (the bounds of Eq. NLP); and, in a second phase,
+  ``max(0, |x_j| - box)`` on every coordinate (the bounds of Eq. NLP; wide,
+  :data:`~linkage_micp.incumbent.fit.ANGLE_BOX`, under a minimum angle: far pivots keep the
+  angle large); and, in a second phase,
   the soft singularity penalty ``weight * max(0, min_sin - |sin|)`` of every dyad at
   ``substeps * T`` equally spaced crank angles (the transmission-angle constraint of Eq. NLP,
   softened; ``min_sin`` is the user's minimum angle plus a margin in the pipeline). The penalty

@@ -231,7 +231,8 @@ def fit_topology(
     ``sin_weight * max(0, min_sin - |sin|)`` (``sin_weight=0`` turns it off). ``box``:
     every coordinate is softly held in ``[-box, box]`` (``max(0, |x| - box)`` residuals): without
     it, fits to curves no linkage traces exactly drift towards ever longer rods (a slider in the
-    limit) and lose precision.
+    limit) and lose precision; the pipeline widens it to :data:`ANGLE_BOX` under a minimum angle
+    above the default, where far pivots are what keeps the angle large.
     ``constraints``: design constraints (:mod:`linkage_micp.constraints`, user units mapped to
     the target's by ``normalization``, default the identity), each stated on the fits by its
     ``build_fit`` (:class:`FitSetup`): pinned points are fixed parameters of every start and
