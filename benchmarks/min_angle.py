@@ -43,8 +43,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import least_squares
 
-from _common import (TARGETS, GalleryTarget, command, finish_machine, gallery, machine, machine_line, table,
-                     timed, variant, write_results)
+from _common import (TARGETS, GalleryTarget, command, finish_machine, gallery, machine, machine_line,
+                     option_suffix, table, timed, variant, write_results)
 from linkage_micp.enumeration import topologies_up_to
 from linkage_micp.errors import LinkageFormatError
 from linkage_micp.kinematics import simulate
@@ -182,7 +182,9 @@ def main(argv: list[str]) -> int:
                 row = {"target": target.name, "T": len(target.points), **run_case(target.points, k, angle, args)}
                 print(row, flush=True)
                 rows.append(row)
-    name = variant(False, args.time, 120.0, args.targets) + ("_nomicp" if args.no_micp else "")
+    name = (variant(False, args.time, 120.0, args.targets)
+            + option_suffix(angles=([f"{a:g}" for a in args.angles], ["20", "30"]), nodes=(args.nodes, [4, 5, 6]))
+            + ("_nomicp" if args.no_micp else ""))
     write_results("min_angle", name, markdown(rows, args, finish_machine(info)),
                   {"command": args.command, "seed": args.seed, "machine": finish_machine(info), "rows": rows})
     return 0
