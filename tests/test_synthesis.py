@@ -209,6 +209,24 @@ def test_sized_micp_options_make_the_start_a_feasible_point(target):
     assert size_micp_options(norm, None, max_nodes=4, box=9.0).box == 9.0
 
 
+def test_a_start_reaching_far_away_does_not_widen_the_micp_past_max_box(target):
+    """Fits under a minimum angle may put a pivot hundreds of target sizes away; the MICP keeps
+    its box at MAX_BOX (that start then is no feasible point of it)."""
+    import dataclasses
+
+    from linkage_micp.synthesis import size_micp_options
+    from linkage_micp.synthesis.options import MAX_BOX
+
+    _, norm = normalize(target)
+    near = four_bar()
+    pivot = next(i for i, n in enumerate(near.nodes) if n.kind == "fixed")
+    far_point = np.asarray(near.nodes[pivot].position) + 1000.0 * norm.scale
+    far = dataclasses.replace(near, nodes=[dataclasses.replace(n, position=tuple(far_point)) if i == pivot else n
+                                           for i, n in enumerate(near.nodes)])
+    assert size_micp_options(norm, near, max_nodes=4).box < MAX_BOX
+    assert size_micp_options(norm, far, max_nodes=4).box == MAX_BOX
+
+
 def test_a_long_timed_target_is_fitted_on_every_kth_row_and_verified_on_all(tmp_path):
     long = simulate(four_bar(), 240).end_effector_path * 40.0 + np.array([500.0, -200.0])
     result = synthesize(long, max_nodes=4, micp=False, time_limit=60)

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from ..linkage import Linkage
     from ..model import MICPOptions
 
-__all__ = ["SynthesisOptions", "SynthesisSettings", "size_micp_options", "check_micp_overrides",
+__all__ = ["SynthesisOptions", "SynthesisSettings", "size_micp_options", "check_micp_overrides", "MAX_BOX",
            "check_fields", "target_samples", "MAX_SECTORS"]
 
 MAX_SECTORS = 64
@@ -44,6 +44,13 @@ minimum (plus :data:`~linkage_micp.synthesis.incumbents.REFINE_MARGIN`) maps. Ag
 costs one binary more per sector choice (log encoding) and about 1.8x the cone constraints
 (K = 5, T = 10: 453 binaries and 35,617 constraints against 392 and 20,193), paid only by starts
 whose angle needs it."""
+
+MAX_BOX = 10.0
+"""Largest box (normalized units: the target's larger side is 1) the pipeline sizes the MICP to
+for a start's reach: twice the soft box of the incumbent engine's default fits, so every start
+of a default run fits. A start beyond it (fits under a minimum angle may place pivots up to
+:data:`~linkage_micp.incumbent.fit.ANGLE_BOX` away) leaves the MICP in this box without that
+start: a box hundreds of target sizes wide took a minute to build and gave no usable bound."""
 
 _REPORT_ORDER = ("max_nodes", "pieces", "solver", "time_limit", "min_transmission_angle",
                  "min_transmission_angle_deg", "seed", "weight", "mip_gap", "micp", "T", "target_rows",
@@ -316,7 +323,8 @@ def size_micp_options(normalization: Normalization, start: Linkage | None, *, ma
                       solver: str = "highs", weight: float | None = None, **overrides: Any) -> MICPOptions:
     """:class:`~linkage_micp.model.MICPOptions` sized as :func:`synthesize` sizes them: box,
     minimum rod length and sectors (at most :data:`MAX_SECTORS`, Eq. sectorFinal) such that
-    ``start`` (user units, in the frame of ``normalization``) is a feasible point of the model;
+    ``start`` (user units, in the frame of ``normalization``) is a feasible point of the model
+    when it reaches no farther than :data:`MAX_BOX`;
     log-encoded SOS for HiGHS, native for the other solvers, tangent-cut squares; ``overrides``
     replace any other field (:func:`check_micp_overrides`)."""
     from ..model import MICPOptions
@@ -327,7 +335,7 @@ def size_micp_options(normalization: Normalization, start: Linkage | None, *, ma
         unit = normalization.linkage_to_unit(start)
         sim = simulate(unit, 720)
         reach = float(np.nanmax(np.abs(np.concatenate([sim.positions.reshape(-1, 2), [unit.motor.center]]))))
-        box = max(box, math.ceil(reach * 1.05 * 4) / 4)
+        box = min(MAX_BOX, max(box, math.ceil(reach * 1.05 * 4) / 4))
         shortest = min([unit.motor.radius] + [length for n in unit.nodes if n.lengths for length in n.lengths])
         min_length = min(min_length, 0.9 * shortest)
         angle = math.asin(min(1.0, max(sim.min_sin_angle, 1e-9)))
