@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 from numpy.typing import ArrayLike
 
 from ..errors import SolverUnavailableError
+from ..runner import Runner
 from ..target import check_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
 from .conflicts import no_topology_conflict
@@ -120,10 +121,12 @@ def synthesize(
     run.conflict = no_topology_conflict(run)
     try:
         if run.conflict is None:
-            run.note("incumbent", f"searching the topologies of up to {settings.max_nodes} nodes")
-            incumbents(run, _incumbent_budget(run))
-            if micp:
-                _after_incumbents(run)
+            with Runner(workers=settings.options.workers, scheduler=settings.options.scheduler) as run.runner:
+                run.note("incumbent", f"searching the topologies of up to {settings.max_nodes} nodes "
+                                      f"({run.runner.describe()})")
+                incumbents(run, _incumbent_budget(run))
+                if micp:
+                    _after_incumbents(run)
     except KeyboardInterrupt as exc:   # Ctrl-C, or errors.Interrupted from a signal handler
         interrupted = getattr(exc, "signal", "SIGINT")
         run.note("interrupted", f"{interrupted}: stopped; keeping the candidates verified so far")

@@ -171,21 +171,19 @@ def _search(run: Run, budget: float, seed: int, label: str, *, leaders: Sequence
     round (None: the engine's default); its time goes to the ``"incumbent"`` stage."""
     from ..constraints import admits
     from ..incumbent import find_incumbents
-    from ..runner import Runner
 
     start = time.perf_counter()
     admit = functools.partial(admits, run.constraints)
     chosen = admit if leaders is None else functools.partial(_among, tuple(leaders), admit)
     extra = {} if n_starts is None else {"n_starts": n_starts}
     options = run.settings.options
-    with Runner(workers=options.workers, scheduler=options.scheduler) as runner:
-        found = find_incumbents(run.unit, run.settings.max_nodes, time_budget=max(0.5, budget), seed=seed,
-                                refine=functools.partial(_refine_in_user_units, run,
-                                                         _refiner(run, run.constraints, deadline=start + budget)),
-                                admit=chosen, exact_needed=run.settings.solutions, work=options.incumbent_work,
-                                tolerance=options.exact_rms_rel,
-                                required_sin=math.sin(run.settings.min_transmission_angle), runner=runner,
-                                **extra, **run.timing_keywords(), **_fit_options(run))
+    found = find_incumbents(run.unit, run.settings.max_nodes, time_budget=max(0.5, budget), seed=seed,
+                            refine=functools.partial(_refine_in_user_units, run,
+                                                     _refiner(run, run.constraints, deadline=start + budget)),
+                            admit=chosen, exact_needed=run.settings.solutions, work=options.incumbent_work,
+                            tolerance=options.exact_rms_rel,
+                            required_sin=math.sin(run.settings.min_transmission_angle), runner=run.runner,
+                            **extra, **run.timing_keywords(), **_fit_options(run))
     run.timed("incumbent", time.perf_counter() - start)
     run.note("incumbent", f"{label}: {len(found)} topologies fitted in {time.perf_counter() - start:.1f}s")
     return found

@@ -26,6 +26,7 @@ from .results import CandidateReport, MICPClass, MICPRound, SynthesisResult
 
 if TYPE_CHECKING:
     from ..constraints import DesignConstraint
+    from ..runner import Runner
     from ..topology import Topology
 
 __all__ = ["Run", "Progress"]
@@ -57,6 +58,7 @@ class Run:
         self.micp_class: MICPClass | None = None
         self.micp_skipped: str | None = None
         self.leaders: list[Topology] = []   # the incumbent stage's best topologies, fitted again by later passes
+        self.runner: Runner | None = None   # where the incumbent engine's fits run (synthesize enters it once)
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.started
