@@ -135,6 +135,7 @@ BAD_OPTIONS = {
     "time-limit inf": (["--max-nodes", "4", "--time-limit", "inf"], 2, "positive number"),
     "seed -1": (["--max-nodes", "4", "--seed", "-1"], 2, ">= 0"),
     "min-rod 0": (["--max-nodes", "4", "--min-rod", "0"], 2, "positive number"),
+    "exact-rms-rel 1": (["--max-nodes", "4", "--exact-rms-rel", "1"], 2, "< 1"),
 }
 
 
@@ -269,7 +270,8 @@ def test_signal_during_the_incumbent_stage_and_a_concurrent_run(tmp_path, files,
 
 @pytest.mark.parametrize("number", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_during_the_micp_kills_the_solver_and_keeps_the_verified_linkage(tmp_path, files, number):
-    run = _start_synth(tmp_path, str(files["five"]), "--max-nodes", "5", "--time-limit", "120")
+    run = _start_synth(tmp_path, str(files["five"]), "--max-nodes", "5", "--time-limit", "120",
+                       "--exact-rms-rel", "0")   # the exact answer must not end the run before the MICP
     try:
         kids = _wait_for_child(run)
         out, err = _stop(run, number)

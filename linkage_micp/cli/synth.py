@@ -30,6 +30,10 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
                                             "in [0, 90) degrees (default 5)")
     parser.add_argument("--seed", type=integer(0), default=0, metavar="N", help="seed of the random starts, >= 0")
     parser.add_argument("--no-micp", action="store_true", help="incumbent engine and refinement only")
+    parser.add_argument("--exact-rms-rel", type=number(0.0, 1.0), metavar="E",
+                        help="rms_rel at which an answer is exact: the search stops and the MICP is skipped "
+                             "(default: from the precision the target CSV is written with, at least 1e-10); "
+                             "0 has the MICP try to prove an exact answer optimal")
     parser.add_argument("--fix-center", type=_point, metavar="X,Y", help="pin the crank centre (user units)")
     parser.add_argument("--fix-pivot", type=_point, action="append", default=[], metavar="X,Y",
                         help="a fixed pivot at this point (user units; repeatable)")
@@ -130,6 +134,7 @@ def _synth(args: argparse.Namespace) -> int:
                                 time_limit=args.time_limit, min_transmission_angle=math.radians(args.min_angle),
                                 seed=args.seed, micp=not args.no_micp, constraints=constraints,
                                 solutions=args.solutions, samples=args.samples, timing=args.timing, closed=closed,
+                                exact_rms_rel=args.exact_rms_rel,
                                 progress=progress, workers=None if args.scheduler else args.workers,
                                 scheduler=args.scheduler)
         with SIGNALS.deferred():

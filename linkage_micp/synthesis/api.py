@@ -153,7 +153,8 @@ def _after_incumbents(run: Run) -> None:
     if run.exact():
         best = run.best()
         skip_micp(run, f"the answer is exact (rms_rel {best.verification.error.rms_rel:.3g} <= exact_rms_rel "
-                       f"{run.settings.options.exact_rms_rel:.3g}); pass exact_rms_rel=0 to have the MICP prove it")
+                       f"{run.settings.options.exact_rms_rel:.3g}); pass exact_rms_rel=0 (synth --exact-rms-rel 0) "
+                       "to have the MICP prove it")
         return
     micp_stage(run)
     if not certified(run):
