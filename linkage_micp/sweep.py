@@ -376,33 +376,44 @@ def _cell(value: Any) -> str:
     return str(value).replace("|", "\\|")
 
 
-def draw_grid(rows: Sequence[Mapping[str, Any]], runs: Sequence[SweepRun], path: Path) -> Path:
-    """Every answer of a sweep drawn with :func:`~linkage_micp.plotting.draw_linkage`: one row of
-    panels per target, one column per settings; a run without a linkage shows its status."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+PANEL = 320
+"""Width and height in pixels of one panel of ``grid.png`` (a run's ``figure.png``, scaled to fit)."""
+_CAPTION = 34
+_FAILED_COLOUR = "#c0392b"
 
-    from .linkage import Linkage
-    from .plotting import draw_linkage
+
+def draw_grid(rows: Sequence[Mapping[str, Any]], runs: Sequence[SweepRun], path: Path) -> Path:
+    """Every answer of a sweep: one row of panels per target, one column per settings. A panel
+    is the run's own ``figure.png`` (drawn by the worker that ran it, so the grid costs the
+    client no drawing), scaled to :data:`PANEL` pixels under the target's and settings' names;
+    a run without a figure shows its status."""
+    from PIL import Image, ImageDraw, ImageFont
 
     targets = list(dict.fromkeys(run.target for run in runs))
     columns = list(dict.fromkeys(run.settings for run in runs))
-    fig = Figure(figsize=(3.2 * len(columns), 3.2 * len(targets)), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(len(targets), len(columns), squeeze=False)
+    grid = Image.new("RGB", (PANEL * len(columns), (PANEL + _CAPTION) * len(targets)), "white")
+    pen = ImageDraw.Draw(grid)
+    font = ImageFont.load_default(size=12)
     for run, row in zip(runs, rows):
-        ax = axes[targets.index(run.target)][columns.index(run.settings)]
-        title = f"{run.target}\n{run.settings}"
-        linkage_file = Path(run.folder) / "linkage.json"
-        if row["status"] == "ok" and linkage_file.is_file():
-            draw_linkage(Linkage.load(linkage_file), ax=ax, target=run.points, labels=False,
-                         title=f"{title}\nrms_rel {row['rms_rel']:.2e}")
-            ax.title.set_fontsize(8)
-            if ax.get_legend() is not None:
-                ax.get_legend().remove()
+        left, top = PANEL * columns.index(run.settings), (PANEL + _CAPTION) * targets.index(run.target)
+        pen.text((left + PANEL // 2, top + 2), f"{run.target}\n{_clip(run.settings, pen, font)}", fill="black",
+                 font=font, anchor="ma", align="center")
+        figure = Path(run.folder) / "figure.png"
+        if row["status"] == "ok" and figure.is_file():
+            with Image.open(figure) as image:
+                image.thumbnail((PANEL, PANEL))
+                grid.paste(image.convert("RGB"), (left + (PANEL - image.width) // 2, top + _CAPTION))
         else:
-            ax.set_axis_off()
-            ax.set_title(title, fontsize=8)
-            ax.text(0.5, 0.5, row["status"], ha="center", va="center", transform=ax.transAxes, color="#c0392b")
-    fig.savefig(path, dpi=80)
+            pen.text((left + PANEL // 2, top + _CAPTION + PANEL // 2), row["status"], fill=_FAILED_COLOUR, font=font,
+                     anchor="mm")
+    grid.save(path)
     return path
+
+
+def _clip(text: str, pen: Any, font: Any) -> str:
+    """``text`` shortened with an ellipsis to fit in a panel's width."""
+    if pen.textlength(text, font=font) <= PANEL - 8:
+        return text
+    while text and pen.textlength(text + "\N{HORIZONTAL ELLIPSIS}", font=font) > PANEL - 8:
+        text = text[:-1]
+    return text + "\N{HORIZONTAL ELLIPSIS}"

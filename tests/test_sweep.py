@@ -123,3 +123,22 @@ def test_longer_runs_are_expected_to_cost_more(tmp_path):
                                 ("time_limit=10", "max_nodes=6,time_limit=60", "defaults"))
         assert short < long < default   # the default time limit is 120 s at 5 nodes
     assert costs[("a", "defaults")] < costs[("b", "defaults")]   # 4 samples against 8
+
+
+def test_grid_is_made_of_the_runs_own_figures(tmp_path):
+    from PIL import Image
+
+    from linkage_micp.sweep import PANEL, draw_grid
+
+    points = simulate(four_bar(), 8).end_effector_path
+    runs = plan({"a": points, "b": points}, [{"name": "s1"}, {"name": "s2"}], tmp_path)
+    Path(runs[0].folder).mkdir(parents=True)
+    Image.new("RGB", (600, 300), (10, 200, 30)).save(Path(runs[0].folder) / "figure.png")
+    rows = [{"status": "ok"}, {"status": "failed"}, {"status": "no_linkage"}, {"status": "ok"}]   # b/s2: no figure
+    with Image.open(draw_grid(rows, runs, tmp_path / "grid.png")) as grid:
+        assert grid.width == 2 * PANEL and grid.height > 2 * PANEL
+        pixels = grid.convert("RGB")
+        top_left = [pixels.getpixel((x, y)) for x in range(0, PANEL, 8) for y in range(0, grid.height // 2, 8)]
+        elsewhere = [pixels.getpixel((x, y)) for x in range(PANEL, 2 * PANEL, 8) for y in range(0, grid.height, 8)]
+    assert (10, 200, 30) in top_left   # a/s1's figure, scaled into its panel
+    assert (10, 200, 30) not in elsewhere
