@@ -8,7 +8,8 @@ or which worker ran what.
 - ``Runner(workers=1)``: a plain serial loop in this process, without Dask in the way.
 - ``Runner()`` (``workers=None``) or ``Runner(workers=n)``: a :class:`distributed.LocalCluster`
   of ``n`` (default: one per core) single-threaded worker processes, started on entry and
-  stopped on exit.
+  stopped on exit; with Dask's dashboard only when asked (``dashboard=True``: starting it
+  costs the cluster's start about a second, ``docs/scaling.md``).
 - ``Runner(scheduler="tcp://HOST:PORT")`` or ``Runner(scheduler="scheduler.json")``: the
   workers of a running cluster (``dask scheduler`` / ``dask worker``, dask-jobqueue,
   dask-kubernetes; ``docs/scaling.md``). The workers must import the same ``linkage_micp``.
@@ -76,10 +77,12 @@ class Runner:
     single-threaded worker processes, ``None`` for one per core (serial when Dask is not
     installed or there is one core). ``scheduler``: the address ``tcp://HOST:PORT`` of a running
     scheduler or the path of its scheduler file (then ``workers`` must be ``None``).
-    Use it as a context manager; the cluster lives from ``__enter__`` to ``__exit__``.
+    ``dashboard``: give the local cluster Dask's dashboard (a running scheduler has its own or
+    none). Use it as a context manager; the cluster lives from ``__enter__`` to ``__exit__``.
     """
 
-    def __init__(self, workers: int | None = None, scheduler: str | Path | None = None) -> None:
+    def __init__(self, workers: int | None = None, scheduler: str | Path | None = None,
+                 dashboard: bool = False) -> None:
         if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
             raise OptionsError(f"workers must be a positive integer or None (one per core), got {workers!r}")
         if scheduler is not None and workers is not None:
@@ -90,6 +93,7 @@ class Runner:
             cores = os.cpu_count() or 1
             workers = cores if cores > 1 and dask_available() else 1
         self.workers = workers
+        self.wants_dashboard = dashboard
         if self.parallel and not dask_available():
             raise OptionsError(f"{self._wanted()} needs Dask: pip install 'linkage_micp[dask]', "
                                "or use workers=1 for a serial run")
@@ -103,8 +107,11 @@ class Runner:
 
     @property
     def dashboard(self) -> str | None:
-        """The Dask dashboard's address, when there is a cluster with a dashboard."""
-        if self._client is None or "dashboard" not in self._client.scheduler_info().get("services", {}):
+        """The Dask dashboard's address, when there is a cluster with a dashboard (a local cluster
+        started without one still serves Dask's HTTP routes, without the dashboard's pages)."""
+        if self._client is None or (self._cluster is not None and not self.wants_dashboard):
+            return None
+        if "dashboard" not in self._client.scheduler_info().get("services", {}):
             return None
         return self._client.dashboard_link
 
@@ -154,8 +161,9 @@ class Runner:
             with warnings.catch_warnings(), dask.config.set(LOCAL_CLUSTER_CONFIG):
                 # a busy dashboard port: another is taken, describe() names it
                 warnings.filterwarnings("ignore", message="Port .* is already in use")
+                board = {} if self.wants_dashboard else {"dashboard_address": None}
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                             silence_logs=logging.ERROR)
+                                             silence_logs=logging.ERROR, **board)
             return Client(self._cluster)
         try:
             if "://" in self.scheduler:

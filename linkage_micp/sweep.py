@@ -303,13 +303,15 @@ def sweep(
     scheduler: str | Path | None = None,
     quiet: bool = False,
     stream: TextIO | None = None,
+    dashboard: bool = False,
 ) -> SweepResult:
     """One synthesis per (target, settings) pair; files under ``out`` (see the module docstring).
 
     ``targets``: a folder of ``x,y`` CSV files, a list of them, or a mapping ``name -> (T, 2)``.
     ``grid``: settings dicts or a grid file (:func:`load_grid`). ``workers`` and ``scheduler``
     choose where the runs go (:class:`~linkage_micp.runner.Runner`: ``workers=1`` is a serial
-    run in this process, the default one worker process per core). Runs already complete in
+    run in this process, the default one worker process per core; ``dashboard``: the local
+    cluster's Dask dashboard, its address in the progress). Runs already complete in
     ``out`` are not run again. Progress (runs done, best ``rms_rel``) goes to ``stream``
     (default stderr) unless ``quiet``. Returns every run's row.
     """
@@ -324,7 +326,7 @@ def sweep(
     progress = TaskProgress(len(runs), done=len(runs) - len(todo), label="runs", describe=_describe,
                             score=lambda row: row["rms_rel"] if row["status"] == "ok" else None,
                             score_name="rms_rel", stream=stream, quiet=quiet)
-    with Runner(workers=workers, scheduler=scheduler) as runner, progress:
+    with Runner(workers=workers, scheduler=scheduler, dashboard=dashboard) as runner, progress:
         if not quiet:
             stream.write(f"sweep: {len(runs)} runs, {len(runs) - len(todo)} already complete in {out}; "
                          f"{runner.describe()}\n")

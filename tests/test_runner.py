@@ -103,3 +103,12 @@ def test_bad_options_say_what_to_do(tmp_path):
         pass
     with pytest.raises(OptionsError, match="runner entered"):
         next(Runner(workers=2).map(draw, {0: 0}))
+
+
+def test_local_cluster_has_a_dashboard_only_when_asked():
+    with Runner(workers=2) as plain:
+        assert plain.dashboard is None and "dashboard" not in plain.describe()
+        assert plain.map_ordered(draw, {"s": 5}) == [("s", draw(5))]
+    pytest.importorskip("bokeh")
+    with Runner(workers=2, dashboard=True) as watched:
+        assert watched.dashboard is not None and watched.dashboard in watched.describe()

@@ -145,10 +145,12 @@ def add_runner_arguments(parser: argparse.ArgumentParser, default: int | None = 
                             f"{'one per core' if default is None else default})")
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT|FILE",
                        help="use the workers of a running Dask scheduler (its address or scheduler file)")
+    parser.add_argument("--dashboard", action="store_true",
+                        help="give the local Dask cluster its dashboard (its address is printed; ~1 s more to start)")
 
 
 def runner_of(args: argparse.Namespace) -> Runner:
     """The :class:`~linkage_micp.runner.Runner` of :func:`add_runner_arguments`' options."""
     from ..runner import Runner
 
-    return Runner(workers=None if args.scheduler else args.workers, scheduler=args.scheduler)
+    return Runner(workers=None if args.scheduler else args.workers, scheduler=args.scheduler, dashboard=args.dashboard)

@@ -48,7 +48,7 @@ def _sweep(args: argparse.Namespace) -> int:
         base["micp"] = False
     grid = load_grid(args.grid) if args.grid is not None else [{}]
     result = sweep(args.targets, [{**base, **entry} for entry in grid], out=args.out, workers=args.workers,
-                   scheduler=args.scheduler, quiet=args.quiet)
+                   scheduler=args.scheduler, quiet=args.quiet, dashboard=args.dashboard)
     ok = sum(row["status"] == "ok" for row in result.rows)
     print(f"{len(result.rows)} run(s), {ok} with a verified linkage; wrote "
           + ", ".join(str(p) for p in result.files.values()))
