@@ -1,28 +1,38 @@
 """Issue #15's speed-up goal: one sweep of 8 targets at 1 and at 2 workers, same linkages.
 
-The targets are the paths (T = 10) of 8 random four-node linkages
-(``random_linkage(4, np.random.default_rng([4, i]))``, i = 0..7); each sweep is the command a user
-types, in a child process::
+Two cases, each sweep the command a user types, in a child process:
+
+- ``random`` (the hard one: runs of a few seconds, so fixed costs weigh most): the paths
+  (T = 10) of 8 random four-node linkages (``random_linkage(4, np.random.default_rng([4, i]))``,
+  i = 0..7), which an exact fit ends at once::
 
     linkage-micp sweep DIR --max-nodes 4 --time-limit 60 --out OUT --workers W --quiet
+
+- ``shapes``: 8 gallery shapes no four-node linkage traces (``SHAPES``, ``benchmarks/targets/``),
+  without the MICP, so each run is bounded by the incumbent engine's work, not by time, and
+  gives the same linkage on any machine::
+
+    linkage-micp sweep DIR --max-nodes 4 --no-micp --time-limit 600 --out OUT --workers W --quiet
 
 Per sweep: wall time; CPU time of the command and every process under it (``RUSAGE_CHILDREN``:
 the client, the Dask scheduler, the worker processes, the solver processes); where that CPU went
 (the process tree sampled twice a second with psutil: the client, each worker's task thread, the
 rest of each worker, the solver processes; threads per process); each run's own wall and CPU
-(``summary.csv``). Then: the ``linkage.json`` files of both sweeps compared byte for byte; the
+(``summary.csv``); when the runs started and ended (each ``finished.json``'s time less the run's
+wall time), so the start-up before the first run and the tail after the last show. Then: the ``linkage.json`` files of both sweeps compared byte for byte; the
 cluster's start-up and a worker's first import of the synthesis; what writing one run's
 pictures costs (``figure.png``, ``animation.gif``). The speed-up is serial wall over parallel
 wall; on a shared machine that depends on the other jobs, so the *ideal* speed-up, serial CPU
 over (parallel CPU / workers), is reported too: the speed-up the sweep would have on idle cores.
 The load average is recorded at the start and the end of every sweep.
 
-    python benchmarks/sweep_speedup.py             # 8 targets, 60 s, MICP on
-    python benchmarks/sweep_speedup.py --quick     # 4 targets, no MICP
+    python benchmarks/sweep_speedup.py                  # both cases, 8 targets each
+    python benchmarks/sweep_speedup.py --case random    # one case
+    python benchmarks/sweep_speedup.py --quick          # 4 targets each, no MICP
     python benchmarks/sweep_speedup.py --pairs 2   # two pairs of sweeps, the second parallel first
 
-Writes ``benchmarks/results/sweep_speedup/<variant>.{md,json}`` and the serial sweep's linkages to
-``results/sweep_speedup/linkages/<variant>/``.
+Writes ``benchmarks/results/sweep_speedup/<variant>.{md,json}`` and the serial sweeps' linkages to
+``results/sweep_speedup/linkages/<variant>/<case>/``.
 """
 
 from __future__ import annotations
@@ -55,6 +65,9 @@ STEM = "sweep_speedup"
 GOAL = 1.7
 """The speed-up issue #15 asks of 2 workers over 1."""
 SAMPLE_SECONDS = 0.5
+SHAPES = ("d_shape", "ellipse", "figure_eight", "foot_path", "heart", "kidney", "rounded_square", "teardrop")
+"""The ``shapes`` case's targets: gallery shapes (``benchmarks/targets/<name>.csv``)."""
+CASES = ("random", "shapes")
 
 
 def make_targets(folder: Path, count: int, T: int) -> Path:
@@ -64,6 +77,21 @@ def make_targets(folder: Path, count: int, T: int) -> Path:
         linkage = random_linkage(4, np.random.default_rng([4, i]))
         save_target(folder / f"t{i}.csv", simulate(linkage, T).end_effector_path)
     return folder
+
+
+def copy_shapes(folder: Path, count: int) -> Path:
+    """``folder/<shape>.csv``: the first ``count`` of :data:`SHAPES`."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in SHAPES[:count]:
+        shutil.copyfile(BENCH / "targets" / f"{name}.csv", folder / f"{name}.csv")
+    return folder
+
+
+def case_options(case: str, args: argparse.Namespace) -> list[str]:
+    """The ``linkage-micp sweep`` options of a case (besides the targets, ``--out`` and ``--workers``)."""
+    if case == "shapes":
+        return ["--max-nodes", "4", "--no-micp", "--time-limit", "600"]
+    return ["--max-nodes", "4", "--time-limit", f"{args.time_limit:g}"] + (["--no-micp"] if args.no_micp else [])
 
 
 def _role(proc: psutil.Process, root: int) -> str:
@@ -139,14 +167,13 @@ def _children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run_sweep(targets: Path, out: Path, workers: int, args: argparse.Namespace) -> dict[str, Any]:
+def run_sweep(targets: Path, out: Path, workers: int, options: list[str]) -> dict[str, Any]:
     """One ``linkage-micp sweep`` in a child process: wall, CPU (every descendant), the sampled
-    breakdown, the load average around it and the rows of its ``summary.csv``."""
-    cmd = [sys.executable, "-m", "linkage_micp.cli", "sweep", str(targets), "--max-nodes", "4",
-           "--time-limit", f"{args.time_limit:g}", "--out", str(out), "--workers", str(workers), "--quiet"]
-    cmd += ["--no-micp"] if args.no_micp else []
+    breakdown, the load average around it, the rows of its ``summary.csv`` and its timeline."""
+    cmd = [sys.executable, "-m", "linkage_micp.cli", "sweep", str(targets), *options, "--out", str(out),
+           "--workers", str(workers), "--quiet"]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(BENCH.parent), os.environ.get("PYTHONPATH", "")])}
-    load, cpu, start = os.getloadavg()[0], _children_cpu(), time.perf_counter()
+    load, cpu, start, epoch = os.getloadavg()[0], _children_cpu(), time.perf_counter(), time.time()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     with TreeSampler(proc.pid) as sampler:
         _, err = proc.communicate()
@@ -158,7 +185,16 @@ def run_sweep(targets: Path, out: Path, workers: int, args: argparse.Namespace) 
                 for row in csv.DictReader(handle)]
     return {"workers": workers, "wall_s": wall, "cpu_s": cpu, "load_start": load, "load_end": os.getloadavg()[0],
             "runs_cpu_s": sum(float(r["cpu_time"] or 0.0) for r in rows),
-            "breakdown": sampler.breakdown(), "rows": rows}
+            "breakdown": sampler.breakdown(), "rows": rows, "timeline": timeline(out, rows, epoch)}
+
+
+def timeline(out: Path, rows: list[dict[str, Any]], epoch: float) -> dict[str, float]:
+    """Seconds after the command started: the first run's start, the last run's end (each run
+    ended when its ``finished.json`` was written, and started its ``wall_time`` earlier)."""
+    ends = {row["target"]: (next(out.glob(f"{row['target']}/*/finished.json")).stat().st_mtime - epoch)
+            for row in rows}
+    starts = [ends[row["target"]] - float(row["wall_time"]) for row in rows]
+    return {"first_start_s": min(starts), "last_end_s": max(ends.values())}
 
 
 def linkages(out: Path) -> dict[str, bytes]:
@@ -207,10 +243,10 @@ def file_costs(out: Path, targets: Path) -> dict[str, float]:
     return {key: value / max(len(paths), 1) for key, value in times.items()}
 
 
-def pair(targets: Path, scratch: Path, index: int, args: argparse.Namespace) -> dict[str, Any]:
+def pair(targets: Path, scratch: Path, index: int, options: list[str], args: argparse.Namespace) -> dict[str, Any]:
     """A serial and a parallel sweep (the parallel first in odd pairs), compared."""
     order = (1, args.workers) if index % 2 == 0 else (args.workers, 1)
-    sweeps = {w: run_sweep(targets, scratch / f"pair{index}_w{w}", w, args) for w in order}
+    sweeps = {w: run_sweep(targets, scratch / f"pair{index}_w{w}", w, options) for w in order}
     serial, parallel = sweeps[1], sweeps[args.workers]
     same = linkages(scratch / f"pair{index}_w1") == linkages(scratch / f"pair{index}_w{args.workers}")
     return {"pair": index, "first": order[0], "serial": serial, "parallel": parallel, "identical_linkages": same,
@@ -219,11 +255,10 @@ def pair(targets: Path, scratch: Path, index: int, args: argparse.Namespace) -> 
             "ideal_speedup": serial["cpu_s"] / (parallel["cpu_s"] / args.workers)}
 
 
-def markdown(data: dict[str, Any], args: argparse.Namespace) -> list[str]:
-    """The tables of one run of this script."""
-    w = args.workers
-    lines = [f"# Sweep speed-up: {args.targets} targets, 1 against {w} workers", "", machine_line(data["machine"]), "",
-             f"Command: `{data['command']}`", ""]
+def case_markdown(name: str, case: dict[str, Any], w: int) -> list[str]:
+    """The tables of one case: the pairs, where the CPU went, the timeline and each run."""
+    lines = [f"## Case `{name}`", "", f"Sweep: `linkage-micp sweep DIR {' '.join(case['options'])} --out OUT "
+             f"--workers W --quiet`", ""]
     lines += table(["pair", "first", "load (1 min) serial", f"load {w} workers", "serial wall (s)", "serial CPU (s)",
                     f"{w}-worker wall (s)", f"{w}-worker CPU (s)", "speed-up", "ideal speed-up (CPU)",
                     "same linkages"],
@@ -231,55 +266,83 @@ def markdown(data: dict[str, Any], args: argparse.Namespace) -> list[str]:
                      f"{p['parallel']['load_start']:.1f}-{p['parallel']['load_end']:.1f}", p["serial"]["wall_s"],
                      p["serial"]["cpu_s"], p["parallel"]["wall_s"], p["parallel"]["cpu_s"], p["speedup"],
                      p["ideal_speedup"], f"{p['identical_linkages']} ({p['linkage_files']} files)"]
-                    for p in data["pairs"]])
-    lines += ["", f"Goal (issue #15): speed-up >= {GOAL}. The ideal speed-up is serial CPU / ({w}-worker CPU / {w}): "
-              "what the sweep gives on idle cores; the wall-time speed-up depends on the machine's other jobs.", "",
-              "Where the CPU went (seconds, sampled twice a second; short solver processes are undercounted):", ""]
+                    for p in case["pairs"]])
+    lines += ["", "Where the CPU went (seconds, sampled twice a second; short solver processes are undercounted) "
+              "and when the runs ran (seconds after the command started: the first run's start, the last run's "
+              "end, the command's end):", ""]
     roles = ("client", "worker_task_threads", "worker_other_threads", "solver", "other")
-    lines += table(["sweep", "total (rusage)", "runs' own (summary cpu_time)", *roles, "max threads per process"],
+    lines += table(["sweep", "total (rusage)", "runs' own (summary cpu_time)", *roles, "max threads per process",
+                    "first run starts", "last run ends", "command ends"],
                    [[f"pair {p['pair']}, {s['workers']} worker(s)", s["cpu_s"], s["runs_cpu_s"],
                      *[s["breakdown"][r] for r in roles],
-                     ", ".join(f"{k} {v}" for k, v in sorted(s["breakdown"]["max_threads"].items()))]
-                    for p in data["pairs"] for s in (p["serial"], p["parallel"])])
-    first = data["pairs"][0]
+                     ", ".join(f"{k} {v}" for k, v in sorted(s["breakdown"]["max_threads"].items())),
+                     s["timeline"]["first_start_s"], s["timeline"]["last_end_s"], s["wall_s"]]
+                    for p in case["pairs"] for s in (p["serial"], p["parallel"])])
+    first = case["pairs"][0]
     lines += ["", "Each run (pair 0; `wall_time`, `cpu_time` of `summary.csv`: synthesis and files):", ""]
     lines += table(["target", "status", "nodes", "rms_rel", "serial wall", "serial CPU", f"{w}-worker wall",
                     f"{w}-worker CPU"],
                    [[a["target"], a["status"], a["nodes"], a["rms_rel"], float(a["wall_time"]), float(a["cpu_time"]),
                      float(b["wall_time"]), float(b["cpu_time"])]
                     for a, b in zip(first["serial"]["rows"], first["parallel"]["rows"])])
-    s, f = data["start_up"], data["files"]
-    lines += ["", f"Local cluster of {w}: {s['start_s']:.2f} s to start, {s['stop_s']:.2f} s to stop; a worker's first "
+    f = case["files"]
+    lines += ["", f"Files of one run (mean of the answers): figure.png {f['figure_wall_s']:.2f} s wall / "
+              f"{f['figure_cpu_s']:.2f} s CPU, animation.gif {f['gif_wall_s']:.2f} s wall / {f['gif_cpu_s']:.2f} s CPU.",
+              ""]
+    return lines
+
+
+def markdown(data: dict[str, Any], args: argparse.Namespace) -> list[str]:
+    """The tables of one run of this script."""
+    w = args.workers
+    lines = [f"# Sweep speed-up: {args.targets} targets, 1 against {w} workers", "", machine_line(data["machine"]), "",
+             f"Command: `{data['command']}`", "",
+             f"Goal (issue #15): speed-up >= {GOAL}. The ideal speed-up is serial CPU / ({w}-worker CPU / {w}): "
+             "what the sweep gives on idle cores; the wall-time speed-up depends on the machine's other jobs.", ""]
+    for name, case in data["cases"].items():
+        lines += case_markdown(name, case, w)
+    s = data["start_up"]
+    lines += [f"Local cluster of {w}: {s['start_s']:.2f} s to start, {s['stop_s']:.2f} s to stop; a worker's first "
               "import of the synthesis, plotting and Pyomo: "
               + ", ".join(f"{a:.2f} s wall / {b:.2f} s CPU" for a, b in zip(s["first_import_wall_s"], s["first_import_cpu_s"]))
-              + ".", "",
-              f"Files of one run (mean of the answers): figure.png {f['figure_wall_s']:.2f} s wall / {f['figure_cpu_s']:.2f} s "
-              f"CPU, animation.gif {f['gif_wall_s']:.2f} s wall / {f['gif_cpu_s']:.2f} s CPU."]
+              + "."]
     return lines
+
+
+def run_case(name: str, scratch: Path, args: argparse.Namespace, saved: Path) -> dict[str, Any]:
+    """Every pair of sweeps of one case; the serial sweep's linkages copied to ``saved/<case>/``."""
+    folder = scratch / name
+    targets = copy_shapes(folder / "targets", args.targets) if name == "shapes" else make_targets(
+        folder / "targets", args.targets, 10)
+    options = case_options(name, args)
+    case = {"options": options, "pairs": [pair(targets, folder, i, options, args) for i in range(args.pairs)],
+            "files": file_costs(folder / "pair0_w1", targets)}
+    (saved / name).mkdir(parents=True, exist_ok=True)
+    for path in sorted((folder / "pair0_w1").glob("*/*/linkage.json")):
+        shutil.copyfile(path, saved / name / f"{path.parent.parent.name}.json")
+    return case
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="4 targets, no MICP")
+    parser.add_argument("--case", choices=(*CASES, "both"), default="both")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--targets", type=int, help="number of targets (default 8, quick 4)")
-    parser.add_argument("--time-limit", type=float, default=60.0)
+    parser.add_argument("--time-limit", type=float, default=60.0, help="time limit of the random case's runs")
     parser.add_argument("--pairs", type=int, default=1, help="pairs of sweeps (1 and N workers), alternating which is first")
     args = parser.parse_args()
     args.targets = args.targets or (4 if args.quick else 8)
     args.no_micp = args.quick
     name = variant(args.quick, args.time_limit, 60.0, None) + option_suffix(
-        workers=(args.workers, 2), targets=(args.targets, 4 if args.quick else 8), pairs=(args.pairs, 1))
+        workers=(args.workers, 2), targets=(args.targets, 4 if args.quick else 8), pairs=(args.pairs, 1),
+        case=(args.case, "both"))
     info = machine()
     scratch = Path(tempfile.mkdtemp(prefix="sweep_speedup_"))
+    saved = linkage_dir(STEM, name)
     try:
-        targets = make_targets(scratch / "targets", args.targets, 10)
-        pairs = [pair(targets, scratch, i, args) for i in range(args.pairs)]
-        data = {"command": command("sweep_speedup.py", sys.argv[1:]), "pairs": pairs,
-                "start_up": start_up(args.workers), "files": file_costs(scratch / "pair0_w1", targets)}
-        saved = linkage_dir(STEM, name)
-        for path in sorted((scratch / "pair0_w1").glob("*/*/linkage.json")):
-            shutil.copyfile(path, saved / f"{path.parent.parent.name}.json")
+        cases = {case: run_case(case, scratch, args, saved) for case in (CASES if args.case == "both" else (args.case,))}
+        data = {"command": command("sweep_speedup.py", sys.argv[1:]), "cases": cases, "start_up": start_up(args.workers)}
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     data["machine"] = finish_machine(info)
