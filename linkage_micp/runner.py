@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import threading
 import uuid
 import warnings
 from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
@@ -99,6 +100,7 @@ class Runner:
                                "or use workers=1 for a serial run")
         self._client: Any = None
         self._cluster: Any = None
+        self._stopping: threading.Thread | None = None
 
     @property
     def parallel(self) -> bool:
@@ -142,13 +144,26 @@ class Runner:
         self.close()
 
     def close(self) -> None:
-        """Disconnect from the scheduler and stop the local cluster, if any."""
-        if self._client is not None:
-            self._client.close()
-            self._client = None
-        if self._cluster is not None:
-            self._cluster.close()
-            self._cluster = None
+        """Disconnect from the scheduler and stop the local cluster, if any (waiting for a stop
+        begun by :meth:`release`)."""
+        if self._stopping is not None:
+            self._stopping.join()
+            self._stopping = None
+        _stop(*self._held())
+
+    def _held(self) -> tuple[Any, Any]:
+        """The client and local cluster, which this runner lets go of."""
+        held, self._client, self._cluster = (self._client, self._cluster), None, None
+        return held
+
+    def release(self) -> None:
+        """Begin :meth:`close` in the background and return at once: the caller's last work
+        (a sweep's summary and grid) overlaps the stop of the local cluster's workers (about a
+        second); leaving the ``with`` block waits for it. No task may be run after this."""
+        if self.parallel and self._stopping is None:
+            self._stopping = threading.Thread(target=_stop, args=self._held(), name="linkage-micp-runner-stop",
+                                              daemon=True)
+            self._stopping.start()
 
     def _connect(self) -> Any:
         """A ``distributed.Client``: of a new local cluster, or of the running scheduler."""
@@ -226,6 +241,14 @@ class Runner:
         """:meth:`map`, returned as a list in the order of ``tasks`` once every task is done."""
         done = dict(self.map(fn, tasks, progress, cost))
         return [(key, done[key]) for key in tasks]
+
+
+def _stop(client: Any, cluster: Any) -> None:
+    """Close a client, then its local cluster (either may be None): :meth:`Runner.release`'s thread."""
+    if client is not None:
+        client.close()
+    if cluster is not None:
+        cluster.close()
 
 
 def start_ranks(costs: Sequence[float]) -> list[int]:

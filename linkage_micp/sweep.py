@@ -332,8 +332,10 @@ def sweep(
                          f"{runner.describe()}\n")
         for key, row in runner.map(run_one, todo, progress, cost=expected_cost):
             rows[key] = row
-    ordered = [rows[run.key] for run in runs]
-    return SweepResult(ordered, out, write_summary(ordered, runs, out))
+        runner.release()   # the workers stop while the summary is written
+        ordered = [rows[run.key] for run in runs]
+        files = write_summary(ordered, runs, out)
+    return SweepResult(ordered, out, files)
 
 
 def expected_cost(run: SweepRun) -> float:

@@ -109,6 +109,10 @@ def test_local_cluster_has_a_dashboard_only_when_asked():
     with Runner(workers=2) as plain:
         assert plain.dashboard is None and "dashboard" not in plain.describe()
         assert plain.map_ordered(draw, {"s": 5}) == [("s", draw(5))]
+        plain.release()   # stops in the background; leaving the block waits for it
+        with pytest.raises(OptionsError, match="entered"):
+            plain.map_ordered(draw, {"s": 5})
+    assert plain._stopping is None and plain._cluster is None
     pytest.importorskip("bokeh")
     with Runner(workers=2, dashboard=True) as watched:
         assert watched.dashboard is not None and watched.dashboard in watched.describe()
