@@ -54,6 +54,7 @@ LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "2s",
     "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1},
 }
 """Dask settings of the local cluster, for tasks of seconds to minutes on single-threaded
 workers (``docs/scaling.md`` has the measurements). ``worker-saturation`` 1.0: the scheduler
@@ -62,7 +63,10 @@ worker two at once, so at the end of a sweep one worker can hold a queued run wh
 idles). No statistical profiler (a stack sample of the running task every 10 ms, which nothing
 reads). The event-loop tick (20 ms), system monitor (0.5 s) and nanny memory check (0.1 s) run
 less often: Dask's defaults cost an idle 2-worker cluster about a tenth of a core, these about
-a fiftieth. A running scheduler's workers keep their own settings (``docs/scaling.md`` shows
+a fiftieth. The workers' environment keeps Dask's one BLAS/OpenMP thread but not its
+``MALLOC_TRIM_THRESHOLD_=65536``: with it glibc hands freed memory back to the system at every
+large ``free``, and the incumbent engine's many temporary arrays cost about 40 % more CPU (6.4 s
+against 9.0 s for one four-node fit of a gallery shape). A running scheduler's workers keep their own settings (``docs/scaling.md`` shows
 how to start them with these)."""
 
 

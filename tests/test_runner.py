@@ -19,6 +19,11 @@ def draw(seed: int) -> float:
     return float(np.random.default_rng(seed).normal())
 
 
+def environment(name: str) -> str | None:
+    """A worker's environment variable ``name``."""
+    return os.environ.get(name)
+
+
 def fail_on_three(value: int) -> int:
     if value == 3:
         raise ValueError("three is not allowed")
@@ -105,10 +110,13 @@ def test_bad_options_say_what_to_do(tmp_path):
         next(Runner(workers=2).map(draw, {0: 0}))
 
 
-def test_local_cluster_has_a_dashboard_only_when_asked():
+def test_local_cluster_dashboard_only_when_asked_and_no_malloc_trim():
     with Runner(workers=2) as plain:
         assert plain.dashboard is None and "dashboard" not in plain.describe()
         assert plain.map_ordered(draw, {"s": 5}) == [("s", draw(5))]
+        # Dask's MALLOC_TRIM_THRESHOLD_ makes the incumbent engine's fits ~40 % slower; its BLAS cap stays
+        assert dict(plain.map(environment, {"trim": "MALLOC_TRIM_THRESHOLD_", "omp": "OMP_NUM_THREADS"})) == {
+            "trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"), "omp": "1"}
         plain.release()   # stops in the background; leaving the block waits for it
         with pytest.raises(OptionsError, match="entered"):
             plain.map_ordered(draw, {"s": 5})
