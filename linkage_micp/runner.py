@@ -8,7 +8,8 @@ or which worker ran what.
 - ``Runner(workers=1)``: a plain serial loop in this process, without Dask in the way.
 - ``Runner()`` (``workers=None``) or ``Runner(workers=n)``: a :class:`distributed.LocalCluster`
   of ``n`` (default: one per core) single-threaded worker processes, started on entry and
-  stopped on exit.
+  stopped on exit; with Dask's dashboard only when asked (``dashboard=True``: starting it
+  costs the cluster's start about a second, ``docs/scaling.md``).
 - ``Runner(scheduler="tcp://HOST:PORT")`` or ``Runner(scheduler="scheduler.json")``: the
   workers of a running cluster (``dask scheduler`` / ``dask worker``, dask-jobqueue,
   dask-kubernetes; ``docs/scaling.md``). The workers must import the same ``linkage_micp``.
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import threading
 import uuid
 import warnings
 from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
@@ -52,6 +54,7 @@ LOCAL_CLUSTER_CONFIG: dict[str, Any] = {
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "2s",
     "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1},
 }
 """Dask settings of the local cluster, for tasks of seconds to minutes on single-threaded
 workers (``docs/scaling.md`` has the measurements). ``worker-saturation`` 1.0: the scheduler
@@ -60,7 +63,10 @@ worker two at once, so at the end of a sweep one worker can hold a queued run wh
 idles). No statistical profiler (a stack sample of the running task every 10 ms, which nothing
 reads). The event-loop tick (20 ms), system monitor (0.5 s) and nanny memory check (0.1 s) run
 less often: Dask's defaults cost an idle 2-worker cluster about a tenth of a core, these about
-a fiftieth. A running scheduler's workers keep their own settings (``docs/scaling.md`` shows
+a fiftieth. The workers' environment keeps Dask's one BLAS/OpenMP thread but not its
+``MALLOC_TRIM_THRESHOLD_=65536``: with it glibc hands freed memory back to the system at every
+large ``free``, and the incumbent engine's many temporary arrays cost about 40 % more CPU (6.4 s
+against 9.0 s for one four-node fit of a gallery shape). A running scheduler's workers keep their own settings (``docs/scaling.md`` shows
 how to start them with these)."""
 
 
@@ -76,10 +82,12 @@ class Runner:
     single-threaded worker processes, ``None`` for one per core (serial when Dask is not
     installed or there is one core). ``scheduler``: the address ``tcp://HOST:PORT`` of a running
     scheduler or the path of its scheduler file (then ``workers`` must be ``None``).
-    Use it as a context manager; the cluster lives from ``__enter__`` to ``__exit__``.
+    ``dashboard``: give the local cluster Dask's dashboard (a running scheduler has its own or
+    none). Use it as a context manager; the cluster lives from ``__enter__`` to ``__exit__``.
     """
 
-    def __init__(self, workers: int | None = None, scheduler: str | Path | None = None) -> None:
+    def __init__(self, workers: int | None = None, scheduler: str | Path | None = None,
+                 dashboard: bool = False) -> None:
         if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
             raise OptionsError(f"workers must be a positive integer or None (one per core), got {workers!r}")
         if scheduler is not None and workers is not None:
@@ -90,11 +98,13 @@ class Runner:
             cores = os.cpu_count() or 1
             workers = cores if cores > 1 and dask_available() else 1
         self.workers = workers
+        self.wants_dashboard = dashboard
         if self.parallel and not dask_available():
             raise OptionsError(f"{self._wanted()} needs Dask: pip install 'linkage_micp[dask]', "
                                "or use workers=1 for a serial run")
         self._client: Any = None
         self._cluster: Any = None
+        self._stopping: threading.Thread | None = None
 
     @property
     def parallel(self) -> bool:
@@ -103,8 +113,11 @@ class Runner:
 
     @property
     def dashboard(self) -> str | None:
-        """The Dask dashboard's address, when there is a cluster with a dashboard."""
-        if self._client is None or "dashboard" not in self._client.scheduler_info().get("services", {}):
+        """The Dask dashboard's address, when there is a cluster with a dashboard (a local cluster
+        started without one still serves Dask's HTTP routes, without the dashboard's pages)."""
+        if self._client is None or (self._cluster is not None and not self.wants_dashboard):
+            return None
+        if "dashboard" not in self._client.scheduler_info().get("services", {}):
             return None
         return self._client.dashboard_link
 
@@ -135,13 +148,26 @@ class Runner:
         self.close()
 
     def close(self) -> None:
-        """Disconnect from the scheduler and stop the local cluster, if any."""
-        if self._client is not None:
-            self._client.close()
-            self._client = None
-        if self._cluster is not None:
-            self._cluster.close()
-            self._cluster = None
+        """Disconnect from the scheduler and stop the local cluster, if any (waiting for a stop
+        begun by :meth:`release`)."""
+        if self._stopping is not None:
+            self._stopping.join()
+            self._stopping = None
+        _stop(*self._held())
+
+    def _held(self) -> tuple[Any, Any]:
+        """The client and local cluster, which this runner lets go of."""
+        held, self._client, self._cluster = (self._client, self._cluster), None, None
+        return held
+
+    def release(self) -> None:
+        """Begin :meth:`close` in the background and return at once: the caller's last work
+        (a sweep's summary and grid) overlaps the stop of the local cluster's workers (about a
+        second); leaving the ``with`` block waits for it. No task may be run after this."""
+        if self.parallel and self._stopping is None:
+            self._stopping = threading.Thread(target=_stop, args=self._held(), name="linkage-micp-runner-stop",
+                                              daemon=True)
+            self._stopping.start()
 
     def _connect(self) -> Any:
         """A ``distributed.Client``: of a new local cluster, or of the running scheduler."""
@@ -154,8 +180,9 @@ class Runner:
             with warnings.catch_warnings(), dask.config.set(LOCAL_CLUSTER_CONFIG):
                 # a busy dashboard port: another is taken, describe() names it
                 warnings.filterwarnings("ignore", message="Port .* is already in use")
+                board = {} if self.wants_dashboard else {"dashboard_address": None}
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                             silence_logs=logging.ERROR)
+                                             silence_logs=logging.ERROR, **board)
             return Client(self._cluster)
         try:
             if "://" in self.scheduler:
@@ -218,6 +245,14 @@ class Runner:
         """:meth:`map`, returned as a list in the order of ``tasks`` once every task is done."""
         done = dict(self.map(fn, tasks, progress, cost))
         return [(key, done[key]) for key in tasks]
+
+
+def _stop(client: Any, cluster: Any) -> None:
+    """Close a client, then its local cluster (either may be None): :meth:`Runner.release`'s thread."""
+    if client is not None:
+        client.close()
+    if cluster is not None:
+        cluster.close()
 
 
 def start_ranks(costs: Sequence[float]) -> list[int]:
