@@ -59,9 +59,9 @@ from .kinematics import TrajectoryError, crank_angles, signed_area, simulate, tr
 from .linkage import FIXED, Linkage
 from .blocks.mechanism import Mechanism
 from .nlp import NLPResult, solve_nlp
-from .refine_free import CHECK_ROUNDS, add_free_crank, check_turns, initialize_angles, pose_angles, violated_turns
+from .refine_free import CHECK_ROUNDS, add_free_crank, initialize_angles, pose_angles, violated_turns
 from .target import Normalization, check_target, normalize
-from .timing import MatchedTiming, check_timing, match_timing
+from .timing import MatchedTiming, check_timing, check_turns, match_timing
 
 __all__ = ["refine", "RefineResult", "build_refine_model", "DEFAULT_REFINE_IPOPT_OPTIONS"]
 
@@ -168,7 +168,7 @@ def build_refine_model(linkage: Linkage, target: np.ndarray, *, min_transmission
     ``m.step`` (``direction * 2*pi/T``) and the orientations, not the variables' values.
     ``timing="free"`` replaces the fixed crank steps by ordered angle variables and adds
     check poses at the turns ``checks`` (radians from sample 0) for the whole turn
-    (:mod:`linkage_micp.refine_free`, e.g. its ``check_turns()``).
+    (:mod:`linkage_micp.refine_free`, e.g. :func:`~linkage_micp.timing.check_turns`).
     ``box`` bounds every coordinate of ``m.N`` and ``m.c`` to ``[-box, box]``; ``min_length``
     is the lower bound of the crank radius ``m.mechanism.r`` and of ``m.L``. ``frame`` (default:
     the identity) is the normalization, ``m.scale`` and ``m.offset``.

@@ -18,8 +18,8 @@ a singular pose there. So the model can carry check poses at fixed turns ``psi_j
 0, with the crank pin there ``N_m^j - c = R(direction * psi_j) (N_m^0 - c)`` (linear) and the
 rods, fixed pivots and the non-singularity constraint at every pose, but no error term: the
 mechanism is held assembled and non-singular over the whole turn, not only where it meets the
-target. The turns are chosen by exchange, as for a semi-infinite constraint: :data:`CHECKS`
-uniform ones (:func:`check_turns`, whatever the sample angles) and then, for up to
+target. The turns are chosen by exchange, as for a semi-infinite constraint: :data:`~linkage_micp.timing.CHECKS`
+uniform ones (:func:`~linkage_micp.timing.check_turns`, whatever the sample angles) and then, for up to
 :data:`CHECK_ROUNDS` solves, the worst pose of every stretch of the dense cycle where the last
 answer still locks or drops below the minimum angle (:func:`violated_turns`): a transmission
 angle near a toggle dips sharply, and a fit pushes such a dip between two fixed checks.
@@ -40,22 +40,11 @@ import pyomo.environ as pe
 from .kinematics import DENSE_STEPS, simulate
 from .linkage import FIXED, MOTOR, Linkage
 
-__all__ = ["CHECKS", "CHECK_ROUNDS", "check_turns", "violated_turns", "add_free_crank", "initialize_angles",
-           "pose_angles"]
-
-CHECKS = 36
-"""Uniform check poses of a free-timing refinement (10 degrees apart, as the fits' ``FIT_GRID``).
-On the 450-point trefoil (24 samples, K = 4) its 4-node answer dipped to 3.6 degrees between
-36 uniform checks and held 6.0 with 72."""
+__all__ = ["CHECK_ROUNDS", "violated_turns", "add_free_crank", "initialize_angles", "pose_angles"]
 
 CHECK_ROUNDS = 2
 """Solves with check poses after the one without: the uniform ones, then the violated turns
 added (:func:`violated_turns`)."""
-
-
-def check_turns(count: int = CHECKS) -> np.ndarray:
-    """The check poses' turns from sample 0, ``2*pi*(j + 1/2)/count`` ``(count,)``."""
-    return 2 * math.pi * (np.arange(count) + 0.5) / count
 
 
 def _half_unit_rule(m, d):

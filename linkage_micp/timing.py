@@ -43,11 +43,21 @@ from .kinematics import DENSE_STEPS, AssemblyFailure, Simulation, simulate
 from .linkage import Linkage
 from .target import MAX_SAMPLES, MIN_ROWS, check_target, resample_arc_length
 
-__all__ = ["TIMINGS", "check_timing", "ordered_target", "untimed_samples", "match_timing", "MatchedTiming",
-           "ordered_sum_sq"]
+__all__ = ["TIMINGS", "CHECKS", "check_timing", "check_turns", "ordered_target", "untimed_samples", "match_timing",
+           "MatchedTiming", "ordered_sum_sq"]
 
 TIMINGS = ("timed", "free")
 """``"timed"``: row ``d`` at crank angle ``2*pi*d/T`` (the default); ``"free"``: ordered rows."""
+
+CHECKS = 36
+"""Check angles of free timing, 10 degrees apart (:func:`check_turns`), where the incumbent
+engine's fits (:func:`~linkage_micp.incumbent.angles.check_angles`) and the refinement
+(:mod:`linkage_micp.refine_free`) hold the mechanism assembled and non-singular: the samples'
+angles cluster where the end effector moves slowly, and constraints at the samples alone (or on
+a grid between them, which moves with them) leave long stretches of the turn where a fit may
+lock or pass a singular pose. On the 450-point trefoil (24 samples, K = 4) the refined 4-node
+answer dipped to 3.6 degrees between 36 uniform checks and held 6.0 with 72 (the refinement
+then adds the violated turns, :func:`~linkage_micp.refine_free.violated_turns`)."""
 
 MATCH_WORK = 50_000_000
 """Cells (samples x steps) the search for the cyclic start may visit when the samples are not
@@ -59,6 +69,12 @@ GOLDEN_STEPS = 48
 
 _CHUNK = 256
 """Points per block of the point-to-polyline distances (bounded memory)."""
+
+
+def check_turns(count: int = CHECKS) -> np.ndarray:
+    """The check angles ``2*pi*(j + 1/2)/count`` ``(count,)``: uniform over the turn, half a step
+    off angle 0 (sample 0's, from which free timing's turns are counted)."""
+    return 2 * math.pi * (np.arange(count) + 0.5) / count
 
 
 def check_timing(timing: str) -> str:

@@ -11,11 +11,12 @@ import numpy as np
 import pyomo.environ as pe
 import pytest
 
-from linkage_micp.incumbent.angles import CHECKS, TIMED_SHARE, check_angles, start_timings
+from linkage_micp.incumbent.angles import TIMED_SHARE, check_angles, start_timings
 from linkage_micp.incumbent.problem import Problem
 from linkage_micp.kinematics import crank_angles, simulate
 from linkage_micp.refine import build_refine_model
-from linkage_micp.refine_free import check_turns, initialize_angles, pose_angles, violated_turns
+from linkage_micp.refine_free import initialize_angles, pose_angles, violated_turns
+from linkage_micp.timing import CHECKS, check_turns
 from linkage_micp.synthesis import synthesize
 from linkage_micp.target import load_target, normalize
 from linkage_micp.timing import untimed_samples

@@ -27,20 +27,14 @@ import math
 import numpy as np
 
 from ..target import resample_arc_length
+from ..timing import CHECKS, check_turns
 
-__all__ = ["MIN_GAP", "CHECKS", "TIMED_SHARE", "check_angles", "grid_weights", "grid_angles", "logits", "arc_length_angles", "start_timings"]
+__all__ = ["MIN_GAP", "TIMED_SHARE", "check_angles", "grid_weights", "grid_angles", "logits", "arc_length_angles", "start_timings"]
 
 MIN_GAP = 1e-9
 """Smallest gap (a fraction of the turn) :func:`logits` gives two samples at equal angles: the
 softmax never reaches 0."""
 
-
-CHECKS = 36
-"""Fixed crank angles, 10 degrees apart, that a free-timing fit's grid carries after the samples
-(:func:`check_angles`): the samples' angles cluster where the end effector moves slowly, and a
-grid between samples only (which moves with them) leaves long stretches of the turn where the
-fit may lock or pass a singular pose. Fixed ones cannot be pushed away from a singular stretch.
-Assembly, the singularity penalty and the design constraints' penalties hold there too."""
 
 TIMED_SHARE = 0.5
 """Share of a free-timing fit's starts at the timed angles ``2*pi*d/T`` (:func:`start_timings`):
@@ -88,12 +82,12 @@ def arc_length_angles(target: np.ndarray) -> np.ndarray:
 
 
 def check_angles(timing: str, count: int = CHECKS) -> np.ndarray:
-    """The fixed check angles of a fit's grid (:data:`CHECKS`): ``count`` angles uniform over the
-    turn, half a step off the samples' first angle 0, under free timing; none when timed (the
-    timed grid is uniform already)."""
-    if timing == "timed":
-        return np.empty(0)
-    return 2 * math.pi * (np.arange(count) + 0.5) / count
+    """The fixed check angles a fit's grid carries after the samples
+    (:func:`~linkage_micp.timing.check_turns`; :data:`~linkage_micp.timing.CHECKS`): under free
+    timing, where they cannot be pushed away from a singular stretch as the grid between the
+    samples can (assembly, the singularity penalty and the design constraints' penalties hold
+    there too); none when timed (the timed grid is uniform already)."""
+    return np.empty(0) if timing == "timed" else check_turns(count)
 
 
 def start_timings(target: np.ndarray, count: int) -> list[tuple[tuple[np.ndarray, np.ndarray], int]]:

@@ -86,7 +86,7 @@ class Problem:
         """The fitting grid's crank angles of the parameters ``x``: ``angles`` (timed), else
         ``(B, G)`` from the gap logits (:func:`~linkage_micp.incumbent.angles.grid_angles`), then
         the fixed ``checks`` (free timing: angles spread over the whole turn whatever the sample
-        angles, where assembly and the penalties hold too, :data:`~linkage_micp.incumbent.angles.CHECKS`)
+        angles, where assembly and the penalties hold too, :data:`~linkage_micp.timing.CHECKS`)
         and, with ``jacobian``, their derivatives ``(B, G, P)`` (None under timed timing; 0 at the
         checks)."""
         if self.timing == "timed":
