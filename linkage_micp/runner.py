@@ -29,6 +29,7 @@ import os
 import threading
 import uuid
 import warnings
+from contextlib import closing
 from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -240,11 +241,25 @@ class Runner:
         finally:
             self._client.cancel(futures)
 
+    def map_in_order(self, fn: Callable[[T], R], tasks: Mapping[K, T], progress: ResultCallback | None = None,
+                     cost: Callable[[T], float] | None = None) -> Iterator[tuple[K, R]]:
+        """:meth:`map` in the order of ``tasks``: each result as soon as it and every earlier
+        one are done (a result that finishes early is held until its turn). Closing the
+        iterator cancels the tasks still queued, as :meth:`map` does."""
+        keys = list(tasks)
+        waiting: dict[K, R] = {}
+        turn = 0
+        with closing(self.map(fn, tasks, progress, cost)) as results:
+            for key, result in results:
+                waiting[key] = result
+                while turn < len(keys) and keys[turn] in waiting:
+                    yield keys[turn], waiting.pop(keys[turn])
+                    turn += 1
+
     def map_ordered(self, fn: Callable[[T], R], tasks: Mapping[K, T], progress: ResultCallback | None = None,
                     cost: Callable[[T], float] | None = None) -> list[tuple[K, R]]:
-        """:meth:`map`, returned as a list in the order of ``tasks`` once every task is done."""
-        done = dict(self.map(fn, tasks, progress, cost))
-        return [(key, done[key]) for key in tasks]
+        """:meth:`map_in_order`, as a list once every task is done."""
+        return list(self.map_in_order(fn, tasks, progress, cost))
 
 
 def _stop(client: Any, cluster: Any) -> None:

@@ -1,8 +1,6 @@
 """The incumbent engine's topology search as a pool of tasks: same candidates whatever the task
 grain and the number of workers, results taken in order, an early stop cancels the rest."""
 
-import random
-
 import numpy as np
 import pytest
 
@@ -32,12 +30,6 @@ def test_tasks_cover_the_jobs_in_order_with_the_wanted_grain():
     tasks = tasks_of(jobs, topologies, 2, lambda group: group, cost=50)   # each job: 4 * 2 * 3 = 24
     assert [j for t in tasks for j in t] == jobs
     assert [len(t) for t in tasks] == [3, 3, 3, 1]
-
-
-def test_results_are_taken_in_task_order_whatever_order_they_finish_in():
-    pairs = [(i, f"r{i}") for i in range(20)]
-    random.Random(0).shuffle(pairs)
-    assert list(pool._in_order(iter(pairs))) == [f"r{i}" for i in range(20)]
 
 
 def test_survivors_keep_the_better_half_and_at_least_keep():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import os
+import random
 
 import numpy as np
 import pytest
@@ -58,6 +59,27 @@ def test_cluster_gives_the_serial_results(cluster):
         ordered = runner.map_ordered(draw, tasks)
     assert ordered == expected and unordered == dict(expected)
     assert sorted(seen) == sorted(tasks)
+
+
+def test_map_in_order_holds_early_results_until_their_turn(monkeypatch):
+    pairs = [(i, f"r{i}") for i in range(20)]
+    random.Random(0).shuffle(pairs)     # the order a cluster may finish them in
+    runner = Runner(workers=1)
+    monkeypatch.setattr(runner, "map", lambda fn, tasks, progress=None, cost=None: (p for p in pairs))
+    assert list(runner.map_in_order(str, {i: i for i in range(20)})) == [(i, f"r{i}") for i in range(20)]
+
+
+def test_map_in_order_streams_in_task_order_and_stops_when_closed(cluster):
+    tasks = {f"seed{s}": s for s in range(8)}
+    with Runner(workers=1) as serial:
+        expected = serial.map_ordered(draw, tasks)
+        ran = []
+        stream = serial.map_in_order(lambda s: ran.append(s) or draw(s), tasks)
+        assert next(stream) == expected[0] and next(stream) == expected[1]
+        stream.close()
+        assert ran == [0, 1], "a closed stream runs no later task"
+    with Runner(scheduler=cluster.scheduler_address) as runner:
+        assert list(runner.map_in_order(draw, tasks, cost=lambda s: -s)) == expected   # last submitted first
 
 
 def test_cluster_with_costs_gives_the_serial_results(cluster):

@@ -7,14 +7,15 @@ work (``docs/scaling.md``: the scheduling overhead of a few milliseconds stays f
 and each task fits its topologies (:func:`~linkage_micp.incumbent.fit.fit_topology`, a generator
 seeded with ``(seed, round, topology position)``) and re-simulates the best fits exactly: a pure
 function of picklable inputs (:func:`run_task`). :func:`consume_in_order` hands the results to
-the engine in job order, whatever order the workers finish them in, and stops the pool as soon
+the engine in job order (:meth:`~linkage_micp.runner.Runner.map_in_order`), whatever order
+the workers finish them in, and stops the pool as soon
 as the engine has enough: the engine sees the same sequence of fits on 1, 2 or 500 workers, so
 the search gives the same candidates (unless its wall-clock budget cuts it short).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import closing
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
@@ -107,18 +108,6 @@ def run_task(task: FitTask) -> list[list[Any]]:
     return out
 
 
-def _in_order(results: Iterator[tuple[int, list[list[Any]]]]) -> Iterator[list[list[Any]]]:
-    """The results of tasks ``0, 1, 2, ...`` in that order, from ``(task, result)`` pairs that
-    arrive in any order (the early ones are held until their turn)."""
-    waiting: dict[int, list[list[Any]]] = {}
-    turn = 0
-    for number, result in results:
-        waiting[number] = result
-        while turn in waiting:
-            yield waiting.pop(turn)
-            turn += 1
-
-
 def consume_in_order(runner: Runner, tasks: Sequence[FitTask],
                      consume: Callable[[FitJob, list[Any]], bool], go_on: Callable[[], bool]) -> bool:
     """Runs ``tasks`` on ``runner`` and calls ``consume(job, candidates)`` for every job, in the
@@ -126,8 +115,8 @@ def consume_in_order(runner: Runner, tasks: Sequence[FitTask],
     ``consume`` returns False or, after a task's results are consumed, ``go_on()`` does (a wall
     clock: on the serial runner no later task starts); returns False then, True when every job
     was consumed."""
-    with closing(runner.map(run_task, dict(enumerate(tasks)))) as results:
-        for task, result in zip(tasks, _in_order(results)):
+    with closing(runner.map_in_order(run_task, dict(enumerate(tasks)))) as results:
+        for task, (_, result) in zip(tasks, results):
             for job, candidates in zip(task.jobs, result):
                 if not consume(job, candidates):
                     return False
