@@ -281,3 +281,29 @@ def test_check_open_without_free_timing_and_too_few_points_are_one_line_errors(f
     assert main(["check", str(four_bar), str(few), "--timing", "free"]) == 1
     err = capsys.readouterr().err
     assert "3 distinct points" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("extra, expected", [
+    ([], {"workers": 1, "scheduler": None, "dashboard": False}),
+    (["--workers", "2", "--dashboard"], {"workers": 2, "scheduler": None, "dashboard": True}),
+    (["--scheduler", "tcp://127.0.0.1:8786"], {"workers": None, "scheduler": "tcp://127.0.0.1:8786", "dashboard": False}),
+])
+def test_synth_hands_its_runner_options_to_synthesize(tmp_path, monkeypatch, extra, expected):
+    """--workers, --scheduler and --dashboard reach synthesize as they reach a sweep's Runner."""
+    import linkage_micp.synthesis as synthesis
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def record(target, **keywords):
+        seen.update({key: keywords.get(key) for key in expected})
+        raise Stop
+
+    monkeypatch.setattr(synthesis, "synthesize", record)
+    target = save_target(tmp_path / "t.csv", simulate(Linkage.from_dict(copy.deepcopy(FORMAT_EXAMPLE)), 8)
+                         .end_effector_path)
+    with pytest.raises(Stop):
+        main(["synth", str(target), "--max-nodes", "4", "--no-micp", "--out", str(tmp_path / "out"), *extra])
+    assert seen == expected

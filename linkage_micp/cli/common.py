@@ -17,7 +17,8 @@ if TYPE_CHECKING:
     from ..runner import Runner
 
 __all__ = ["PROG", "Subcommand", "SUBCOMMANDS", "subcommand", "integer", "number", "figure_path", "gif_path",
-           "writable_file", "add_linkage", "add_timing", "closed_path", "add_runner_arguments", "runner_of"]
+           "writable_file", "add_linkage", "add_timing", "closed_path", "add_runner_arguments", "runner_keywords",
+           "runner_of"]
 
 PROG = "linkage-micp"
 
@@ -149,8 +150,14 @@ def add_runner_arguments(parser: argparse.ArgumentParser, default: int | None = 
                         help="give the local Dask cluster its dashboard (its address is printed; ~1 s more to start)")
 
 
+def runner_keywords(args: argparse.Namespace) -> dict[str, object]:
+    """``workers``, ``scheduler`` and ``dashboard`` of :func:`add_runner_arguments`' options, as
+    :class:`~linkage_micp.runner.Runner` (and ``synthesize``) take them."""
+    return dict(workers=None if args.scheduler else args.workers, scheduler=args.scheduler, dashboard=args.dashboard)
+
+
 def runner_of(args: argparse.Namespace) -> Runner:
     """The :class:`~linkage_micp.runner.Runner` of :func:`add_runner_arguments`' options."""
     from ..runner import Runner
 
-    return Runner(workers=None if args.scheduler else args.workers, scheduler=args.scheduler, dashboard=args.dashboard)
+    return Runner(**runner_keywords(args))

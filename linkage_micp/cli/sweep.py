@@ -10,7 +10,7 @@ from pathlib import Path
 from ..enumeration import MAX_ENUMERATED_NODES
 from ..target import load_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
-from .common import PROG, add_runner_arguments, integer, number, runner_of, subcommand
+from .common import PROG, add_runner_arguments, integer, number, runner_keywords, runner_of, subcommand
 
 # -- sweep -------------------------------------------------------------------------------------
 def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,8 +47,8 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.no_micp:
         base["micp"] = False
     grid = load_grid(args.grid) if args.grid is not None else [{}]
-    result = sweep(args.targets, [{**base, **entry} for entry in grid], out=args.out, workers=args.workers,
-                   scheduler=args.scheduler, quiet=args.quiet, dashboard=args.dashboard)
+    result = sweep(args.targets, [{**base, **entry} for entry in grid], out=args.out, quiet=args.quiet,
+                   **runner_keywords(args))
     ok = sum(row["status"] == "ok" for row in result.rows)
     print(f"{len(result.rows)} run(s), {ok} with a verified linkage; wrote "
           + ", ".join(str(p) for p in result.files.values()))

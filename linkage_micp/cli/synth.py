@@ -12,7 +12,7 @@ from ..errors import OptionsError, SolverUnavailableError
 from ..outputs import reserve
 from ..target import load_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
-from .common import PROG, add_runner_arguments, add_timing, closed_path, integer, number, subcommand
+from .common import PROG, add_runner_arguments, add_timing, closed_path, integer, number, runner_keywords, subcommand
 from .signals import SIGNALS, signal_exit
 
 # -- synth -------------------------------------------------------------------------------------
@@ -135,8 +135,7 @@ def _synth(args: argparse.Namespace) -> int:
                                 seed=args.seed, micp=not args.no_micp, constraints=constraints,
                                 solutions=args.solutions, samples=args.samples, timing=args.timing, closed=closed,
                                 exact_rms_rel=args.exact_rms_rel,
-                                progress=progress, workers=None if args.scheduler else args.workers,
-                                scheduler=args.scheduler)
+                                progress=progress, **runner_keywords(args))
         with SIGNALS.deferred():
             written = result.save(args.out)
     print(result.summary())

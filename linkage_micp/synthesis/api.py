@@ -121,7 +121,8 @@ def synthesize(
     run.conflict = no_topology_conflict(run)
     try:
         if run.conflict is None:
-            with Runner(workers=settings.options.workers, scheduler=settings.options.scheduler) as run.runner:
+            options = settings.options
+            with Runner(workers=options.workers, scheduler=options.scheduler, dashboard=options.dashboard) as run.runner:
                 run.note("incumbent", f"searching the topologies of up to {settings.max_nodes} nodes "
                                       f"({run.runner.describe()})")
                 incumbents(run, _incumbent_budget(run))

@@ -165,6 +165,7 @@ class SynthesisOptions:
     ``workers``, ``scheduler``: where the incumbent engine's topology search runs
     (:class:`~linkage_micp.runner.Runner`: 1 serially, ``n`` on a local Dask cluster, or the
     workers of a running scheduler, ``workers=None`` then); the answer is the same.
+    ``dashboard``: give that local cluster Dask's dashboard (its address is in the log).
     """
 
     pieces: int = knob(9, lambda v: _whole(v) and v >= 2, "an integer >= 2 (breakpoints of the square bounds)",
@@ -194,6 +195,7 @@ class SynthesisOptions:
                                "None (one per core) or a positive integer (1: serial, no Dask)", report=False)
     scheduler: str | None = knob(None, _maybe(lambda v: isinstance(v, str) and bool(v)),
                                  "None or a Dask scheduler's address tcp://HOST:PORT or scheduler file", report=False)
+    dashboard: bool = knob(False, lambda v: isinstance(v, bool), "True or False", report=False)
 
     def __post_init__(self) -> None:
         check_fields(self)
