@@ -145,7 +145,7 @@ class SynthesisOptions:
     MICP's relative gap. ``incumbent_time``: seconds the incumbent engine may run (None: the
     whole time limit, with or without the MICP); it only stops work. ``incumbent_work``:
     the incumbent engine's budget, in starts fitted (None:
-    :data:`~linkage_micp.incumbent.DEFAULT_WORK`), so that a seed gives the same answer on a fast
+    :func:`~linkage_micp.incumbent.default_work` of ``max_nodes``), so that a seed gives the same answer on a fast
     and a loaded machine. ``cut_rounds``: extra MICP rounds of the verify-and-cut loop.
     ``incumbent_passes``: at most this many further passes of the incumbent engine over its
     best topologies when the MICP leaves time and no certificate
@@ -262,7 +262,7 @@ class SynthesisSettings:
         the MICP use (:func:`target_samples`, every ``stride``-th row when timed): ``keywords``
         (the common options of ``synthesize``), ``options`` with its defaults resolved
         (``weight``: that of :class:`~linkage_micp.model.MICPOptions`; ``incumbent_work``:
-        :data:`~linkage_micp.incumbent.DEFAULT_WORK`; ``exact_rms_rel``:
+        :func:`~linkage_micp.incumbent.default_work` of ``max_nodes``; ``exact_rms_rel``:
         :func:`~linkage_micp.target.exact_tolerance` of the rows as written) and the constraints
         in words."""
         from ..incumbent import default_work
