@@ -103,19 +103,6 @@ def hidden_case(K: int, case: int) -> tuple[Linkage, np.ndarray]:
     return hidden, simulate(hidden, crank_angles(T)).end_effector_path * scale + offset
 
 
-def independent_rms_rel(doc: dict[str, Any], target: np.ndarray) -> float:
-    """rms_rel of the linkage document ``doc`` at the target's crank angles ``2*pi*d/T``, by the
-    independent simulator (inf when it does not assemble over the whole cycle)."""
-    sim = tests_module("independent_sim")
-    steps = len(target) * 720
-    paths = sim.simulate_document(doc, steps)
-    if not all(np.isfinite(p).all() for p in paths.values()):
-        return math.inf
-    path = paths[doc["end_effector"]][:: 720]
-    side = float(np.max(target.max(axis=0) - target.min(axis=0)))
-    return math.sqrt(float(np.mean(np.sum((path - target) ** 2, axis=1)))) / side
-
-
 def run_case(K: int, case: int, budget: float, workers: int, folder: Path) -> dict[str, Any]:
     """Synthesize one case through the CLI and score its answer independently."""
     hidden, target = hidden_case(K, case)
@@ -134,7 +121,7 @@ def run_case(K: int, case: int, budget: float, workers: int, folder: Path) -> di
     notes = " ".join(str(n) for n in report.get("notes", report.get("log", [])))
     fitted = re.search(r"(\d+) topologies fitted", notes)
     answer = Linkage.load(out / "linkage.json") if (out / "linkage.json").is_file() else None
-    rms = independent_rms_rel(answer.to_dict(), target) if answer else math.inf
+    rms = tests_module("independent_sim").timed_rms_rel(answer.to_dict(), target) if answer else math.inf
     return {**row, "nodes": len(answer.nodes) if answer else None, "fitted": int(fitted.group(1)) if fitted else None,
             "library_rms_rel": (report.get("verification") or {}).get("rms_rel"), "independent_rms_rel": rms,
             "pass": bool(rms < GOAL)}

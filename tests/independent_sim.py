@@ -64,6 +64,18 @@ def end_effector_path(doc: dict[str, Any], steps: int) -> np.ndarray:
     return simulate_document(doc, steps)[doc["end_effector"]]
 
 
+def timed_rms_rel(doc: dict[str, Any], target: np.ndarray, per_sample: int = 720) -> float:
+    """rms_rel of the linkage document ``doc`` against ``target`` at the crank angles
+    ``2*pi*d/T`` (the shared format's timed error), simulated by the independent simulator on
+    ``per_sample`` steps per sample; inf when the linkage does not assemble over that grid."""
+    paths = simulate_document(doc, len(target) * per_sample)
+    if not all(np.isfinite(p).all() for p in paths.values()):
+        return math.inf
+    path = paths[doc["end_effector"]][::per_sample]
+    side = float(np.max(target.max(axis=0) - target.min(axis=0)))
+    return math.sqrt(float(np.mean(np.sum((path - target) ** 2, axis=1)))) / side
+
+
 def ordered_rms_rel(doc: dict[str, Any], target: np.ndarray, steps: int = 3600 * 64, starts: int = 8) -> float:
     """rms_rel of the linkage document ``doc`` against the ordered ``target`` at the best ordered
     angles found on a grid of ``steps`` crank steps (an upper bound of the exact ordered error), simulated by the

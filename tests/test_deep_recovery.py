@@ -2,8 +2,6 @@
 moving joints is recovered exactly by the incumbent engine under a small work budget (checked by
 the independent simulator), serially and on two workers alike."""
 
-import math
-
 import numpy as np
 import pytest
 
@@ -13,7 +11,7 @@ from linkage_micp.linkage import FIXED
 from linkage_micp.references import random_linkage
 from linkage_micp.target import normalize
 
-from independent_sim import end_effector_path
+from independent_sim import timed_rms_rel
 
 T = 12
 SEED = 4
@@ -37,6 +35,4 @@ def test_a_hidden_six_node_linkage_is_recovered_exactly_under_a_small_budget():
     _, target = hidden_target()
     found = find_incumbents(target, 6, seed=0, work=WORK, time_budget=600.0)
     best = found[0]
-    path = end_effector_path(best.linkage.to_dict(), T * 60)[::60]
-    rms = math.sqrt(float(np.mean(np.sum((path - target) ** 2, axis=1))))
-    assert best.assembles and rms < 1e-8
+    assert best.assembles and timed_rms_rel(best.linkage.to_dict(), target, per_sample=60) < 1e-8
