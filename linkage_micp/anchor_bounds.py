@@ -189,7 +189,7 @@ def _branch_and_bound(kind: str, bounds: BoxBounds, lows: np.ndarray, highs: np.
                       evaluate: Callable[[np.ndarray], np.ndarray],
                       polish: Callable[[np.ndarray], float],
                       l_range: tuple[float, float], rel_tol: float, abs_tol: float,
-                      max_boxes: int, time_limit: float | None) -> AnchorBound:
+                      max_boxes: int, time_limit: float | None, cutoff: float = math.inf) -> AnchorBound:
     """Minimize over the initial boxes ``(n, p)`` of parameters (breadth first, vectorized).
     ``bounds`` gives each box's per-sample distance intervals, ``evaluate`` the attained error
     at points (box centres), ``polish`` the attained error of a local fit from a point (both
@@ -206,7 +206,7 @@ def _branch_and_bound(kind: str, bounds: BoxBounds, lows: np.ndarray, highs: np.
         centres = (lows + highs) / 2
         values = evaluate(centres)
         upper = min(upper, float(values.min()), *(polish(centres[k]) for k in np.argsort(values)[:_POLISH]))
-        threshold = upper / (1 + rel_tol) - abs_tol
+        threshold = min(cutoff, upper / (1 + rel_tol) - abs_tol)
         guess = np.clip(np.nan_to_num((near + far).mean(axis=1) / 2, posinf=l_range[1]), *l_range)
         lower_box = _fit_at(near, far, guess)           # >= the box's bound: below threshold, keep
         exact = lower_box >= threshold
@@ -228,7 +228,7 @@ def _branch_and_bound(kind: str, bounds: BoxBounds, lows: np.ndarray, highs: np.
         lower_half_hi[rows, axis] = cut
         lows, highs = np.concatenate([lows, upper_half_lo]), np.concatenate([lower_half_hi, highs])
     converged = not math.isfinite(open_floor)
-    lower = max(0.0, min(upper / (1 + rel_tol) - abs_tol, open_floor) * (1 - 1e-12))
+    lower = max(0.0, min(cutoff, upper / (1 + rel_tol) - abs_tol, open_floor) * (1 - 1e-12))
     return AnchorBound(kind, lower, upper, boxes, time.perf_counter() - start, converged)
 
 
@@ -249,9 +249,10 @@ def _mean_fit(distances: np.ndarray, l_range: tuple[float, float]) -> np.ndarray
 
 def fixed_anchor_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: float = 0.1,
                        rel_tol: float = 1e-3, abs_tol: float = ABS_TOL, max_boxes: int = MAX_BOXES,
-                       time_limit: float | None = None) -> AnchorBound:
+                       time_limit: float | None = None, cutoff: float = math.inf) -> AnchorBound:
     """The circle-fit bound of every end effector hung from a fixed node (module docstring);
-    ``time_limit`` (seconds, None: none) caps the search like ``max_boxes``."""
+    ``time_limit`` (seconds, None: none) caps the search like ``max_boxes``; ``cutoff``: the most
+    that needs proving (the bound is then ``min(cutoff, ...)``, found sooner)."""
     target, box, min_length = _check(target_unit, box, min_length)
     l_range = (min_length, 2 * math.sqrt(2) * box)
 
@@ -266,7 +267,7 @@ def fixed_anchor_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: 
 
     return _branch_and_bound("fixed", _circle_box_bounds(target), np.array([-box, -box]), np.array([box, box]),
                              lambda lo, hi: np.ones_like(lo), lambda p: _mean_fit(distances(p), l_range),
-                             polish, l_range, rel_tol, abs_tol, max_boxes, time_limit)
+                             polish, l_range, rel_tol, abs_tol, max_boxes, time_limit, cutoff)
 
 
 def crank_pin_bound(target_unit: ArrayLike, *, box: float = 1.5, min_length: float = 0.1,

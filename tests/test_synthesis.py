@@ -74,7 +74,8 @@ def test_a_missing_solver_is_reported_before_any_work(target, monkeypatch):
 @pytest.mark.slow
 def test_full_pipeline_with_the_micp_certifies_or_reports_its_gap(target, tmp_path):
     # exact_rms_rel=0: the exact answer does not end the run, the MICP is asked to prove it
-    result = synthesize(target[::2].copy(), max_nodes=4, time_limit=60, exact_rms_rel=0.0, incumbent_work=200)
+    result = synthesize(target[::2].copy(), max_nodes=4, time_limit=60, exact_rms_rel=0.0, incumbent_work=200,
+                        class_boxes=0)
     assert result.ok and result.verification.valid
     assert result.rounds, "the MICP ran"
     first = result.rounds[0]

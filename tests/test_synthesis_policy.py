@@ -38,7 +38,7 @@ def _sources(result, prefix):
 def test_the_pipeline_is_never_worse_than_the_incumbent_engine_alone(ellipse, monkeypatch):
     monkeypatch.setattr(api, "micp_stage", _quick_stall)
     alone = synthesize(ellipse, max_nodes=4, seed=3, micp=False, incumbent_work=WORK, time_limit=60)
-    piped = synthesize(ellipse, max_nodes=4, seed=3, incumbent_work=WORK, time_limit=12)
+    piped = synthesize(ellipse, max_nodes=4, seed=3, incumbent_work=WORK, time_limit=12, class_boxes=0)
     first = {c.source: c.linkage for c in piped.candidates}
     for report in alone.candidates:   # the same fits, fit for fit: the same linkages, in order
         assert first[report.source].to_dict() == report.linkage.to_dict()
@@ -50,7 +50,8 @@ def test_the_pipeline_is_never_worse_than_the_incumbent_engine_alone(ellipse, mo
 
 def test_later_passes_refit_the_leaders_with_their_own_seeds(ellipse, monkeypatch):
     monkeypatch.setattr(api, "micp_stage", _quick_stall)
-    runs = [synthesize(ellipse, max_nodes=4, seed=3, incumbent_work=WORK, time_limit=300) for _ in range(2)]
+    runs = [synthesize(ellipse, max_nodes=4, seed=3, incumbent_work=WORK, time_limit=300, class_boxes=0)
+            for _ in range(2)]
     passes = [{c.source: c.linkage.to_dict() for c in r.candidates if c.source.startswith("incumbent pass")}
               for r in runs]
     assert passes[0] and passes[0] == passes[1], "passes are deterministic"
@@ -77,7 +78,7 @@ def test_exact_rms_rel_zero_asks_the_micp_to_prove_an_exact_answer(monkeypatch):
     reached = []
     monkeypatch.setattr(api, "micp_stage", lambda run: reached.append(run.exact()) or skip_micp(run, "test"))
     target = simulate(four_bar(), 10).end_effector_path
-    result = synthesize(target, max_nodes=4, time_limit=20, exact_rms_rel=0.0, incumbent_work=WORK)
+    result = synthesize(target, max_nodes=4, time_limit=20, exact_rms_rel=0.0, incumbent_work=WORK, class_boxes=0)
     assert reached == [False] and result.micp_skipped == "test"
 
 

@@ -34,7 +34,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..anchor_bounds import ABS_TOL, fixed_anchor_bound
+from ..anchor_bounds import ABS_TOL, FIXED_REL_TOL, fixed_anchor_bound
 from ..errors import OptionsError
 from ..runner import Runner
 from ..linkage import FIXED
@@ -140,7 +140,8 @@ def class_bound(target: ArrayLike, topology_or_max_nodes: Topology | Sequence[To
     limit = math.inf if cutoff is None else float(cutoff)
     circle_boxes = 0
     if circle:
-        fit = fixed_anchor_bound(q, box=box, min_length=min_length, abs_tol=abs_tol)
+        fit = fixed_anchor_bound(q, box=box, min_length=min_length, rel_tol=FIXED_REL_TOL, abs_tol=abs_tol,
+                                 time_limit=time_limit, cutoff=limit)
         for t in circle:
             rows[t] = TopologyBound(t, "circle", fit.lower, math.inf, fit.boxes, fit.converged)
         # the class's bound is at most the circle's: no subtree needs to prove more

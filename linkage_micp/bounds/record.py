@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from ..enumeration import topologies_up_to
 from ..linkage import Linkage
 from ..topology import Topology
 
@@ -99,6 +101,37 @@ class ClassBound:
         only when all their topologies are rows: pass ``max_nodes`` to :func:`class_bound`."""
         sizes = sorted({row.topology.size for row in self.rows})
         return {k: min(row.lower for row in self.rows if row.topology.size <= k) for k in sizes}
+
+    def objective_bound(self, weight: float, max_nodes: int) -> float:
+        """A proven lower bound on the objective ``sum_sq + weight * nodes`` of every linkage of
+        at most ``max_nodes`` nodes of the class: ``min_n (bound_n + weight * n)`` over the node
+        counts ``n``, ``bound_n`` the smallest row of exactly ``n`` nodes (0 for a count with no
+        row: the node cost alone bounds it). Rows must hold every topology of their counts."""
+        def exact_size(n: int) -> float:
+            return min((row.lower for row in self.rows if row.topology.size == n), default=0.0)
+
+        return min(exact_size(n) + weight * n for n in range(3, max_nodes + 1))
+
+    @classmethod
+    def merged(cls, parts: Sequence[ClassBound]) -> ClassBound:
+        """One bound of the union of ``parts``' classes (the same box, minimum length, angle
+        bound and samples; e.g. one call of :func:`~linkage_micp.bounds.class_bound` per node
+        count, each with its own cutoff): their rows, the smallest bound, the best linkage met;
+        its ``max_nodes`` is set when the rows are every topology of 3 to that many nodes."""
+        if not parts:
+            raise ValueError("ClassBound.merged needs at least one bound")
+        first = parts[0].statement
+        if any(replace(p.statement, max_nodes=None, topologies=0) != replace(first, max_nodes=None, topologies=0)
+               for p in parts):
+            raise ValueError("ClassBound.merged: the parts state different classes (box, min_length, min_sin, "
+                             "samples); merge only bounds of the same class")
+        rows = tuple(row for p in parts for row in p.rows)
+        top = max(row.topology.size for row in rows)
+        every = {row.topology for row in rows} == set(topologies_up_to(top))
+        best = min(parts, key=lambda p: p.best_sum_sq)
+        statement = replace(first, max_nodes=top if every else None, topologies=len(rows))
+        return cls(statement, min(p.lower_bound for p in parts), best.best_sum_sq, best.best_linkage,
+                   sum(p.boxes for p in parts), sum(p.seconds for p in parts), all(p.complete for p in parts), rows)
 
     def to_dict(self) -> dict[str, Any]:
         samples = self.statement.samples

@@ -21,7 +21,8 @@ is a lower bound of that quantity over the class its relaxation contains (see
 
 The package's modules, each with its contract in its docstring: :mod:`.api` (the entry point),
 :mod:`.options` (options, settings, MICP sizing), :mod:`.run` (a run's state),
-:mod:`.incumbents` (stage 1 and refinement), :mod:`.micp_stage` (stage 2, the rounds),
+:mod:`.incumbents` (stage 1 and refinement), :mod:`.class_stage` (class bounds of the small
+linkages: certificate, objective bound, MICP cuts), :mod:`.micp_stage` (stage 2, the rounds),
 :mod:`.conflicts` (the deletion filter), :mod:`.ranking` (best, distinct, bound),
 :mod:`.results` (what is returned and saved).
 """

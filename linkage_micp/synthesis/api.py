@@ -3,7 +3,8 @@
 Contract: check every option once (:class:`~linkage_micp.synthesis.options.SynthesisSettings`)
 and the solver's availability before any search, then run the stages on one
 :class:`~linkage_micp.synthesis.run.Run`: the incumbent engine
-(:mod:`~linkage_micp.synthesis.incumbents`), the MICP with verify and cut
+(:mod:`~linkage_micp.synthesis.incumbents`), the class bounds of the small linkages
+(:mod:`~linkage_micp.synthesis.class_stage`), the MICP with verify and cut
 (:mod:`~linkage_micp.synthesis.micp_stage`) unless the answer is already exact, further incumbent
 passes in the time the MICP leaves, and return what was verified, also when interrupted.
 """
@@ -20,6 +21,7 @@ from ..runner import Runner
 from ..target import check_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
 from .conflicts import no_topology_conflict
+from .class_stage import class_bounds
 from .incumbents import incumbents, more_incumbents
 from .micp_stage import micp as micp_stage
 from .micp_stage import certified, skip_micp
@@ -147,15 +149,25 @@ def _incumbent_budget(run: Run) -> float:
 
 def _after_incumbents(run: Run) -> None:
     """The rest of the time after the incumbent stage (``docs/architecture.md``, time policy):
-    nothing when its answer is exact (:meth:`Run.exact`; the MICP is skipped and the report says
-    why); else the MICP, which stops once stalled (:data:`~linkage_micp.synthesis.micp_stage.MICP_STALL`),
-    then, unless it certified the answer, what is left goes back to the incumbent engine
+    the class bounds of the small linkages (:func:`~linkage_micp.synthesis.class_stage.class_bounds`,
+    at most ``proof_time`` seconds for an exact answer); then nothing when the answer is exact
+    (:meth:`Run.exact`) or certified by them (the MICP is skipped and the report says why); else
+    the MICP, with the class bounds as cuts, which stops once stalled
+    (:data:`~linkage_micp.synthesis.micp_stage.MICP_STALL`), then, unless it certified the
+    answer, what is left goes back to the incumbent engine
     (:func:`~linkage_micp.synthesis.incumbents.more_incumbents`)."""
+    class_bounds(run)
+    proven = certified(run) and run.settings.solutions == 1
     if run.exact():
         best = run.best()
-        skip_micp(run, f"the answer is exact (rms_rel {best.verification.error.rms_rel:.3g} <= exact_rms_rel "
-                       f"{run.settings.options.exact_rms_rel:.3g}); pass exact_rms_rel=0 (synth --exact-rms-rel 0) "
-                       "to have the MICP prove it")
+        exact = (f"the answer is exact (rms_rel {best.verification.error.rms_rel:.3g} <= exact_rms_rel "
+                 f"{run.settings.options.exact_rms_rel:.3g})")
+        skip_micp(run, f"{exact} and the class bounds prove it optimal" if proven else
+                  f"{exact}; pass exact_rms_rel=0 (synth --exact-rms-rel 0) to have the MICP prove it")
+        return
+    if proven:
+        skip_micp(run, f"the class bounds certify the answer (objective {run.best().objective:.6g}, proven lower "
+                       f"bound {run.lower_bound():.6g})")
         return
     micp_stage(run)
     if not certified(run):

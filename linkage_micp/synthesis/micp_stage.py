@@ -25,7 +25,7 @@ from ..errors import BudgetExceeded, LinkageMicpError
 from ..linkage import Linkage
 from .incumbents import refine_candidate
 from .options import SIZED, size_micp_options
-from .ranking import distinct_valid, global_bound, topology_form
+from .ranking import distinct_valid, topology_form
 from .results import MICPClass, MICPRound
 from .run import Run
 
@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from ..model import MICPOptions
 
 __all__ = ["micp", "skip_micp", "certified", "micp_options", "started_model", "write_start", "wider", "record_class",
-           "RESERVE", "MICP_STALL", "MICP_LEAST"]
+           "sized_options", "RESERVE", "MICP_STALL", "MICP_LEAST"]
 
 RESERVE = 4.0
 """Seconds kept back from the MICP for extracting, refining and verifying its answer."""
@@ -97,6 +97,19 @@ def wider(options: MICPOptions, other: MICPOptions) -> MICPOptions:
                                sectors=max(options.sectors, other.sectors))
 
 
+def sized_options(run: Run) -> MICPOptions:
+    """The MICP's options for this run: sized for the best verified incumbent, or the best
+    assembling candidate without one, and widened for every alternative asked for
+    (:func:`micp_options`, :func:`wider`): the class the MICP and the class bounds
+    (:mod:`.class_stage`) state."""
+    assembling = [c for c in run.candidates if c.verification.error.assembles]
+    sizing = run.best() or min(assembling, key=lambda c: c.objective, default=None)
+    options = micp_options(run, None if sizing is None else sizing.linkage)
+    for alternative in distinct_valid(run.candidates)[1:run.settings.solutions]:   # their starts must fit too
+        options = wider(options, micp_options(run, alternative.linkage))
+    return options
+
+
 def record_class(model: Any, samples: int) -> MICPClass:
     """The class the bound of the built MICP ``model`` holds over: its options' box, minimum rod
     length, sector guarantee (Eq. sectorFinal: ``[2 pi/M + eps, pi - 2 pi/M]`` whatever the
@@ -142,11 +155,7 @@ def _build(run: Run) -> tuple[Any, MICPOptions, bool, dict[str, int]] | None:
     start = time.perf_counter()
     # Without a verified incumbent the box is still sized to hold the best assembling candidate,
     # so that candidates refined under fewer constraints can start the deletion filter's solves.
-    assembling = [c for c in run.candidates if c.verification.error.assembles]
-    sizing = incumbent or min(assembling, key=lambda c: c.objective, default=None)
-    options = micp_options(run, None if sizing is None else sizing.linkage)
-    for alternative in distinct_valid(run.candidates)[1:run.settings.solutions]:   # their starts must fit too
-        options = wider(options, micp_options(run, alternative.linkage))
+    options = sized_options(run)
     try:
         model, accepted_start = started_model(run, options, run.constraints,
                                               None if incumbent is None else incumbent.linkage)
@@ -154,9 +163,22 @@ def _build(run: Run) -> tuple[Any, MICPOptions, bool, dict[str, int]] | None:
         run.timed("micp_build", time.perf_counter() - start)
         skip_micp(run, str(err))
         return None
+    _add_class_cuts(run, model)
     stats = model_statistics(model)
     run.timed("micp_build", time.perf_counter() - start)
     return model, options, accepted_start, stats
+
+
+def _add_class_cuts(run: Run, model: Any) -> None:
+    """The class-bound stage's bounds (:mod:`.class_stage`, proven over this MICP's class: its
+    box, minimum rod length and angle bound) as cuts on the objective's fit
+    (:class:`~linkage_micp.blocks.class_cuts.ClassBoundCuts`)."""
+    from ..blocks.class_cuts import ClassBoundCuts
+
+    bound = run.class_bound
+    by_size = {} if bound is None or bound.statement.max_nodes is None else bound.by_size()
+    if any(value > 0 for value in by_size.values()):
+        model.class_cuts = ClassBoundCuts(fit=model.objective.fit, used=model.state.U, bounds=by_size)
 
 
 def micp(run: Run) -> None:
@@ -254,6 +276,6 @@ def _next_start(run: Run, returned: set) -> Linkage | None:
 
 def certified(run: Run) -> bool:
     """The best verified objective within ``tolerance`` (relative, at least absolute) of the bound."""
-    best, bound = run.best(), global_bound(run.rounds)
+    best, bound = run.best(), run.lower_bound()
     return best is not None and bound is not None and \
         best.objective - bound <= run.settings.options.tolerance * max(1.0, abs(best.objective))

@@ -158,7 +158,10 @@ class SynthesisOptions:
     use (:func:`~linkage_micp.target.timed_samples`), or under free timing how many samples the
     drawing is resampled to by arc length (:func:`~linkage_micp.timing.untimed_samples`).
     ``exact_rms_rel``: the error at which an answer is exact and the incumbent search stops
-    (None: :func:`~linkage_micp.target.exact_tolerance` of the target). ``timing``: ``"timed"``
+    (None: :func:`~linkage_micp.target.exact_tolerance` of the target). ``proof_time``: seconds
+    the class bounds (:mod:`~linkage_micp.synthesis.class_stage`) may spend proving an exact
+    answer optimal before the run ends (0: an exact answer ends it at once). ``class_boxes``: the
+    class bounds' work budget, boxes of their branch-and-bound (0: no class bounds). ``timing``: ``"timed"``
     (row ``d`` at crank angle ``2 pi d / T``) or ``"free"`` (ordered rows at crank angles the
     synthesis chooses, ``docs/timing.md``; passed on to the MICP's options). ``closed``: under
     free timing, whether the curve closes (False: an open path covering part of a turn).
@@ -188,6 +191,9 @@ class SynthesisOptions:
                                "None or a positive integer (timed: it divides the target's rows; free: the "
                                "arc-length resample count, >= 4)", report=False)
     exact_rms_rel: float | None = knob(None, _maybe(lambda v: _number(v) and 0 <= v < 1), "None or a number in [0, 1)")
+    proof_time: float = knob(30.0, lambda v: _number(v) and v >= 0, "a finite number >= 0 (seconds)", report=False)
+    class_boxes: int = knob(200_000, lambda v: _integer(v) and v >= 0, "an integer >= 0 (boxes; 0: none)",
+                            report=False)
     timing: str = knob("timed", lambda v: v in TIMINGS, f"one of {TIMINGS} ('free': ordered rows, docs/timing.md)",
                        report="free", micp=True)
     closed: bool = knob(True, lambda v: isinstance(v, bool), "True or False (False: an open path)", report="free")

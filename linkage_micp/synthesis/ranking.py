@@ -2,7 +2,7 @@
 
 Contract: pure functions of the candidates and rounds a run recorded; the best verified
 candidate, the best of every topology up to isomorphism, and the global lower bound (the first
-MICP round's, see :attr:`~linkage_micp.synthesis.SynthesisResult.bound`). Objectives are the
+MICP round's and the class bounds', see :attr:`~linkage_micp.synthesis.SynthesisResult.bound`). Objectives are the
 MICP's (Eq. MICP): ``sum_sq`` normalized plus ``w`` per node.
 """
 
@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from ..bounds import ClassBound
     from ..linkage import Linkage
     from .results import CandidateReport, MICPRound
 
@@ -44,8 +45,15 @@ def best_valid(candidates: Sequence[CandidateReport]) -> CandidateReport | None:
     return min(valid, key=lambda c: c.objective) if valid else None
 
 
-def global_bound(rounds: Sequence[MICPRound]) -> float | None:
-    """The first round's bound (see :attr:`~linkage_micp.synthesis.SynthesisResult.bound`), if it
-    has a finite one."""
+def global_bound(rounds: Sequence[MICPRound], class_bound: ClassBound | None = None, *, weight: float = 0.0,
+                 max_nodes: int = 3) -> float | None:
+    """The best proven lower bound on the objective of every linkage of at most ``max_nodes``
+    nodes: the larger of the first MICP round's bound (see
+    :attr:`~linkage_micp.synthesis.SynthesisResult.bound`), if finite, and the class bound's
+    (:meth:`~linkage_micp.bounds.ClassBound.objective_bound` at node cost ``weight``); None
+    without either. Both hold over the MICP's class."""
     first = rounds[0].bound if rounds else None
-    return first if first is not None and math.isfinite(first) else None
+    bounds = [first] if first is not None and math.isfinite(first) else []
+    if class_bound is not None:
+        bounds.append(class_bound.objective_bound(weight, max_nodes))
+    return max(bounds) if bounds else None

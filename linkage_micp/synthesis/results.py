@@ -268,12 +268,16 @@ class SynthesisResult:
 
     @property
     def bound(self) -> float | None:
-        """A lower bound over the whole relaxed class: the first MICP round's best bound.
+        """A proven lower bound on the objective over the MICP's class: the larger of the first
+        MICP round's best bound and the class bounds' (:attr:`class_bound`,
+        :func:`~linkage_micp.synthesis.ranking.global_bound`).
 
-        Later rounds bound the class less the topologies cut before them; the cut topologies
-        are known only to lie above the first round's bound, so no later round can raise it.
+        Later MICP rounds bound the class less the topologies cut before them; the cut
+        topologies are known only to lie above the first round's bound, so no later round can
+        raise it.
         """
-        return global_bound(self.rounds)
+        return global_bound(self.rounds, self.class_bound, weight=self.settings.options.weight,
+                            max_nodes=self.settings.max_nodes)
 
     @property
     def gap(self) -> float:

@@ -25,6 +25,7 @@ from .ranking import best_valid, distinct_valid, global_bound
 from .results import CandidateReport, MICPClass, MICPRound, SynthesisResult
 
 if TYPE_CHECKING:
+    from ..bounds import ClassBound
     from ..constraints import DesignConstraint
     from ..runner import Runner
     from ..topology import Topology
@@ -59,6 +60,7 @@ class Run:
         self.micp_skipped: str | None = None
         self.leaders: list[Topology] = []   # the incumbent stage's best topologies, fitted again by later passes
         self.runner: Runner | None = None   # where the incumbent engine's fits run (synthesize enters it once)
+        self.class_bound: ClassBound | None = None   # the class-bound stage's (synthesis.class_stage)
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.started
@@ -73,12 +75,18 @@ class Run:
             print(line, flush=True)
         if self.progress is not None:
             best = self.best()
-            bound = global_bound(self.rounds)
+            bound = self.lower_bound()
             self.progress(stage, {
                 "elapsed": self.elapsed(), "message": message,
                 "best_rms_rel": None if best is None else best.verification.error.rms_rel,
                 "bound": bound, "gap": self.rounds[-1].gap if self.rounds else None,
             })
+
+    def lower_bound(self) -> float | None:
+        """The run's proven lower bound on the objective so far (MICP and class bounds,
+        :func:`~linkage_micp.synthesis.ranking.global_bound`), or None."""
+        return global_bound(self.rounds, self.class_bound, weight=self.settings.options.weight,
+                            max_nodes=self.settings.max_nodes)
 
     def exact(self) -> bool:
         """True once the answers the run would return (its best ``solutions`` verified linkages
@@ -147,4 +155,5 @@ class Run:
         return SynthesisResult(self.full, self.norm, None if best is None else best.linkage,
                                None if best is None else best.verification, self.candidates, self.rounds,
                                self.settings, self.times, self.lines, self.conflict, interrupted,
-                               self.settings.sample_stride, self.micp_class, self.micp_skipped, self.target)
+                               self.settings.sample_stride, self.micp_class, self.micp_skipped, self.target,
+                               self.class_bound)
