@@ -1,4 +1,4 @@
-"""What the MICP certifies on each gallery target: bound, gap, time, status.
+"""What synthesize certifies on each gallery target: MICP and class bounds, gap, time, status.
 
 For each gallery target, :func:`linkage_micp.synthesis.synthesize` (HiGHS, ``max_nodes=K``,
 ``pieces=S``) runs with a wall-time limit. The table reports, per target, the MICP rounds
@@ -11,6 +11,10 @@ relaxation (:attr:`SynthesisResult.bound`) and the gap between them, and two ver
 - **certified**: the verified answer's exact objective is within the pipeline's tolerance
   (``1e-6`` relative) of that bound, i.e. the answer is proven optimal for the relaxed class
   stated in :attr:`SynthesisResult.bound_statement` (written to the JSON).
+
+A second table gives the class bounds of the run (:attr:`SynthesisResult.class_bound`): per node
+count k, the proven bound of every linkage of at most k nodes, the best candidate of at most k
+nodes met, and their ratio (rms_rel).
 
 Usage::
 
@@ -30,6 +34,7 @@ import sys
 from _common import (QUICK_TARGETS, add_runner_arguments, command, finish_machine, fmt, gallery, machine,
                      machine_line, micp_rounds, render_results, run_tasks, score, table, timed, variant,
                      write_results)
+from linkage_micp.bounds import rms_rel
 from linkage_micp.synthesis import synthesize
 
 CERTIFY_TOLERANCE = 1e-6
@@ -46,12 +51,34 @@ def certify(name: str, points, K: int, S: int, budget: float, seed: int, anchor_
     certified = best is not None and bound is not None and \
         best - bound <= CERTIFY_TOLERANCE * max(1.0, abs(best))
     return {"target": name, "K": K, "S": S, "T": len(points), "wall": wall, **score(r.linkage, points),
+            "class_bounds": class_rows(r),
             "best_objective": best, "bound": bound, "gap": r.gap if math.isfinite(r.gap) else None,
             "micp_optimal": bool(rounds) and all(x["status"] == "optimal" for x in rounds),
             "certified": certified, "micp_time": sum(x["wall_time"] for x in rounds),
             "micp_nodes": sum(x["nodes"] or 0 for x in rounds), "rounds": rounds,
             "statuses": [x["status"] for x in rounds], "stage_times": r.stage_times,
             "bound_statement": r.bound_statement, "settings": r.settings_record(), "log": r.log}
+
+
+def class_rows(r) -> list[dict]:
+    """Per node count ``k`` the class stage bounded: the proven bound of every linkage of at most
+    ``k`` nodes (rms_rel), the best candidate of at most ``k`` nodes the run met (rms_rel of its
+    sum_sq over the samples), their ratio, and the search's boxes, time and completeness."""
+    bound = r.class_bound
+    if bound is None:
+        return []
+    weight, samples = r.settings.options.weight, bound.statement.samples
+    out = []
+    for k, lower in bound.by_size().items():
+        sums = [c.objective - weight * len(c.linkage.nodes) for c in r.candidates
+                if c.verification.valid and len(c.linkage.nodes) <= k]
+        best = rms_rel(min(sums), samples) if sums else None
+        rows = [row for row in bound.rows if row.topology.size <= k]
+        low = rms_rel(lower, samples)
+        out.append({"k": k, "lower_bound_rms_rel": low, "best_rms_rel": best,
+                    "ratio": best / low if best is not None and low > 0 else None,
+                    "complete": all(row.complete for row in rows), "boxes": sum(row.boxes for row in rows)})
+    return out
 
 
 def progress_line(row: dict) -> str:
@@ -71,6 +98,13 @@ def markdown(rows: list[dict], args: argparse.Namespace, info: dict) -> list[str
              r["nodes"], r["micp_optimal"], r["certified"]] for r in rows]
     lines += table(["target", "K", "S", "T", "MICP status (per round)", "B&B nodes", "MICP time (s)",
                     "total (s)", "objective", "bound", "gap", "rms_rel", "nodes", "MICP optimal", "certified"], body)
+    lines += ["", "Class bounds (the class-bound stage of `synthesize`, `SynthesisResult.class_bound`: every "
+                  "linkage of at most k nodes in the MICP's class has at least this error; best = the best "
+                  "verified candidate of at most k nodes the run met; ratio = best / bound, both rms_rel; "
+                  "only the counts that could beat the answer are bounded):", ""]
+    body = [[r["target"], c["k"], c["lower_bound_rms_rel"], c["best_rms_rel"], c["ratio"], c["complete"], c["boxes"]]
+            for r in rows for c in r.get("class_bounds", [])]
+    lines += table(["target", "k", "bound (rms_rel)", "best found (rms_rel)", "ratio", "complete", "boxes"], body)
     n_cert = sum(r["certified"] for r in rows)
     lines += ["", f"Certified optimal for the relaxation: {n_cert} of {len(rows)} targets.", "",
               "Notes:", "",
