@@ -11,8 +11,9 @@
 # %% [markdown]
 # # Reading a certificate
 #
-# Besides a verified linkage, `synthesize` reports what the MICP proved: a **lower bound** on
-# the objective over a stated class of linkages, and the **gap** between that bound and the
+# Besides a verified linkage, `synthesize` reports what it proved: a **lower bound** on the
+# objective over a stated class of linkages (from the class bounds of the small linkages and from
+# the MICP), and the **gap** between that bound and the
 # verified answer. This page shows how to read them, and what they do and do not say.
 #
 # With `LINKAGE_MICP_TUTORIAL_QUICK=1` (the tests set it) the time limits are shorter.
@@ -30,7 +31,8 @@ print("time limit:", TIME_LIMIT, "s")
 # ## A proof of optimality
 #
 # Ten samples of a four-bar's coupler curve, in millimetres. The incumbent engine fits it
-# exactly; the MICP then proves that nothing with at most four nodes does better.
+# exactly; the class bounds then prove that nothing with fewer nodes does better, and the MICP
+# is not needed.
 
 # %%
 import textwrap
@@ -40,19 +42,34 @@ import linkage_micp as lm
 target = lm.simulate(lm.four_bar().transformed(40.0, (1200.0, -300.0)), 10).end_effector_path
 result = lm.synthesize(target, max_nodes=4, time_limit=TIME_LIMIT)
 print("verified objective:", result.best.objective)
-print("MICP bound:        ", result.bound)
+print("bound:             ", result.bound)
 print("gap:               ", result.gap)
+print("MICP:              ", result.micp_skipped)
+assert result.gap <= 1e-6
 
 # %% [markdown]
 # Both numbers are in the MICP's own terms: `sum_sq` in normalized units (the target's bounding
 # box centred, larger side 1) plus `w` per node (`w = 1e-4` by default). The verified answer has
 # an error of about zero and four nodes, so its objective is `4w`. The bound says **every**
-# linkage of the class scores at least `4w`: no other four-node linkage is better, and every
-# three-node mechanism (the end effector on a rod from the crank pin or a pivot, objective `3w`
-# plus its error) misses the curve by an error of at least `w`. `bound_statement` spells out the class:
+# linkage of the class scores at least `4w`: a linkage of four nodes or more pays `4w` in nodes
+# alone, and every three-node linkage (its end effector on a rod from a fixed pivot, so on a
+# circle) misses the curve by a squared error of at least `w`, proven by a branch-and-bound over
+# the circles (`linkage_micp.bounds.class_bound`; its record is `result.class_bound`). Only the error that matters is
+# proven: the search stops once every circle misses by `w`. `bound_statement` spells out the class:
 
 # %%
 print(textwrap.fill(result.bound_statement, 100))
+
+# %% [markdown]
+# ## The MICP's own proof
+#
+# The MICP proves the same by itself. `exact_rms_rel=0` has the search go on after an exact
+# answer, and `class_boxes=0` leaves the class bounds out:
+
+# %%
+by_micp = lm.synthesize(target, max_nodes=4, time_limit=TIME_LIMIT, exact_rms_rel=0.0, class_boxes=0)
+print("MICP bound:", by_micp.bound, "| gap:", by_micp.gap)
+print(textwrap.fill(by_micp.bound_statement, 100))
 
 # %% [markdown]
 # Read it clause by clause:
@@ -71,7 +88,7 @@ print(textwrap.fill(result.bound_statement, 100))
 # The MICP rounds behind it, each one branch-and-bound run:
 
 # %%
-for r in result.rounds:
+for r in by_micp.rounds:
     print(f"round {r.round}: {r.status}, objective {r.objective}, bound {r.bound}, gap {r.gap:.3g}, "
           f"{r.nodes} B&B nodes, start accepted: {r.start_accepted}")
 
@@ -84,16 +101,19 @@ for r in result.rounds:
 # search runs until its time is up without closing the gap.
 
 # %%
-plain = lm.synthesize(target, max_nodes=4, time_limit=TIME_LIMIT / 2, micp_options={"anchor_cuts": "none"})
-print("bound with anchor cuts:   ", result.bound)
+plain = lm.synthesize(target, max_nodes=4, time_limit=TIME_LIMIT / 2, exact_rms_rel=0.0, class_boxes=0,
+                      micp_options={"anchor_cuts": "none"})
+print("bound with anchor cuts:   ", by_micp.bound)
 print("bound without anchor cuts:", plain.bound, "| gap", round(plain.gap, 3))
 
 # %% [markdown]
 # ## A certificate with a gap
 #
 # A measured curve is not traced exactly by any linkage. Here: the same four-bar's curve with
-# half a millimetre of noise, with 3 seconds for the incumbent engine and the rest for the MICP
-# (the pipeline keeps about 10 seconds in reserve for refining and verifying the MICP's answers).
+# half a millimetre of noise, with 3 seconds for the incumbent engine, then the class bounds of
+# the three- and four-node linkages (within half of what is left, `class_boxes` boxes each) and
+# the rest for the MICP (the pipeline keeps about 10 seconds in reserve for refining and
+# verifying the MICP's answers). `result.bound` is the larger of the two proofs.
 
 # %%
 import numpy as np
@@ -104,6 +124,7 @@ short = lm.synthesize(noisy, max_nodes=4, time_limit=TIME_LIMIT, incumbent_time=
 for r in short.rounds:
     print(f"round {r.round}: {r.status}, objective {r.objective}, bound {r.bound}, {r.wall_time:.1f} s")
 print("verified objective:", short.best.objective, "| bound:", short.bound, "| gap:", round(short.gap, 3))
+print(textwrap.fill(short.certificate.class_statement, 100))
 
 # %% [markdown]
 # The gap between the verified objective and the bound has two possible sources, and the
@@ -115,7 +136,7 @@ print("verified objective:", short.best.objective, "| bound:", short.bound, "| g
 #   relaxation's own, whose rods may stretch by the stated tolerance between samples (half a
 #   millimetre of noise is about what a 0.5 % stretch of rods 100 to 150 mm long absorbs).
 #
-# `result.bound` is the first round's bound. Later rounds of the verify-and-cut loop search the
+# The MICP's part of `result.bound` is the first round's bound. Later rounds of the verify-and-cut loop search the
 # class less the topologies returned or cut before them, so they cannot raise it; their bounds
 # are lower bounds for every other topology.
 #

@@ -179,10 +179,11 @@ class Certificate:
         s = c.statement
         who = f"at most {s.max_nodes} nodes" if s.max_nodes is not None else f"one of {s.topologies} topologies"
         done = "search complete" if c.complete else "search stopped early: the bound is the open boxes' minimum"
+        met = f"best met: rms_rel {c.best_rms_rel:.4g}; " if math.isfinite(c.best_sum_sq) else ""
         return (f"no linkage with {who} (either crank sense, every node within [-{s.box:g}, {s.box:g}]^2 at the "
                 f"{s.samples} samples, crank and rods >= {s.min_length:g}, transmission angles with |sin| >= "
                 f"{s.min_sin:.4g}; normalized units) traces the target with sum_sq below {c.lower_bound:.6g} "
-                f"(rms_rel {c.lower_bound_rms_rel:.4g}); best met: rms_rel {c.best_rms_rel:.4g}; {c.boxes} boxes, "
+                f"(rms_rel {c.lower_bound_rms_rel:.4g}); {met}{c.boxes} boxes, "
                 f"{c.seconds:.1f} s, {done}")
 
 
