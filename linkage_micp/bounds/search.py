@@ -25,10 +25,11 @@ from ..anchor_bounds import interval_fit
 from ..kinematics import crank_angles, dyad
 from ..linkage import FIXED, MOTOR, MOVABLE, Linkage, Motor, Node
 from ..topology import Topology
+from .coupler import Coupler, best_m, coupler_bound, coupler_of, m_empty, m_limits, m_rods
 from .centred import assembles, centre_jacobian, convex_lower_bound, interval_jacobian, remainder_radius
 from .enclosure import dyad_disk, dyad_set, fixed_disk, motor_disk, nearest_distance, outside_box
 
-__all__ = ["Layout", "Task", "TaskResult", "box_bounds", "evaluate", "run_task"]
+__all__ = ["Layout", "Task", "TaskResult", "box_bounds", "coupler_box_bounds", "evaluate", "run_task"]
 
 BATCH = 2048
 """Boxes bounded at once."""
@@ -41,6 +42,12 @@ CENTRED_RADIUS = 0.1
 this (normalized units): on wider boxes its remainder exceeds the enclosures (measured on the
 four-bar of ``compact_five_node``: the remainder equals the end effector's disk radius near 0.05
 and is 1.4 times it at 0.15), and it costs several times their time."""
+
+CRANK_RES = 0.02
+"""A coupler task splits the crank's columns first (weight :data:`CRANK_FIRST`) while the crank
+pin's disk is wider than this (normalized units): the pin's length fit prunes whole crank cells
+before the other parameters are split."""
+CRANK_FIRST = 1e3
 
 
 @dataclass(frozen=True)
@@ -121,6 +128,9 @@ class Task:
     deadline: float | None
     seed: int = 0
     centred: bool = True
+    coupler: bool = True
+    """Branch on the coupler scalar ``m`` instead of the end effector's rods where the topology
+    has one (:mod:`.coupler`); False: enclose the end effector as every other node."""
 
 
 @dataclass(frozen=True)
@@ -284,9 +294,9 @@ def _threshold(task: Task, upper: float) -> float:
     return min(task.cutoff, upper / (1 + task.rel_tol) - task.abs_tol)
 
 
-def _split(task: Task, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bisect every box across its widest weighted side."""
-    axis = np.argmax((hi - lo) * Layout(task.topology).split_weights(hi), axis=1)
+def _split(lo: np.ndarray, hi: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bisect every box across its widest side weighted by ``weights`` ``(n, p)``."""
+    axis = np.argmax((hi - lo) * weights, axis=1)
     rows = np.arange(len(lo))
     cut = (lo[rows, axis] + hi[rows, axis]) / 2
     upper_lo, lower_hi = lo.copy(), hi.copy()
@@ -298,7 +308,8 @@ def _split(task: Task, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.n
 def run_task(task: Task) -> TaskResult:
     """Branch-and-bound of one subtree (module docstring): best first (the :data:`BATCH` open
     boxes of smallest bound), depth first (the newest) while more than :data:`MAX_OPEN` are open."""
-    lo, hi, floor = task.lo[None].copy(), task.hi[None].copy(), np.zeros(1)
+    lo, hi = _m_space(task) if _coupler(task) else (task.lo, task.hi)
+    lo, hi, floor = lo[None].copy(), hi[None].copy(), np.zeros(1)
     upper, best = _seeded(task)
     boxes = 0
     while len(lo):
@@ -308,16 +319,17 @@ def run_task(task: Task) -> TaskResult:
         open_lo, open_hi, open_floor = lo[rest], hi[rest], floor[rest]
         lo, hi = lo[pick], hi[pick]
         boxes += len(lo)
-        bound = np.maximum(floor[pick], box_bounds(task, lo, hi, _threshold(task, upper)))
-        upper, best = _attained(task, (lo + hi) / 2, upper, best)
+        bound, weights = _bounded(task, lo, hi, _threshold(task, upper))
+        bound = np.maximum(floor[pick], bound)
+        upper, best = _attained(task, _centres(task, lo, hi), upper, best)
         keep = bound < _threshold(task, upper)
-        lo, hi, bound = lo[keep], hi[keep], bound[keep]
+        lo, hi, bound, weights = lo[keep], hi[keep], bound[keep], weights[keep]
         live = open_floor < _threshold(task, upper)
         open_lo, open_hi, open_floor = open_lo[live], open_hi[live], open_floor[live]
         if len(lo) and (boxes >= task.max_boxes or (task.deadline is not None and time.time() > task.deadline)):
             floor = min(float(bound.min()), float(open_floor.min(initial=math.inf)))
             return TaskResult(max(0.0, min(_threshold(task, upper), floor)), upper, best, boxes, False)
-        lo, hi = _split(task, lo, hi)
+        lo, hi = _split(lo, hi, weights)
         lo, hi = np.concatenate([open_lo, lo]), np.concatenate([open_hi, hi])
         floor = np.concatenate([open_floor, bound, bound])
     return TaskResult(max(0.0, _threshold(task, upper)), upper, best, boxes, True)
@@ -357,3 +369,82 @@ def _attained(task: Task, centres: np.ndarray, upper: float, best: np.ndarray | 
         if polished < upper:
             upper, best = polished, x
     return upper, best
+
+
+def _coupler(task: Task) -> Coupler | None:
+    """The task's coupler structure (:mod:`.coupler`) when it branches on ``m``."""
+    return coupler_of(task.topology) if task.coupler else None
+
+
+def _bounded(task: Task, lo: np.ndarray, hi: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``(n,)`` of the search's boxes and the weights ``(n, p)`` to split them by."""
+    if _coupler(task):
+        return coupler_box_bounds(task, lo, hi)
+    return box_bounds(task, lo, hi, threshold), Layout(task.topology).split_weights(hi)
+
+
+def _rod_limits(task: Task) -> tuple[float, float]:
+    """The shortest and longest end-effector rod of the task's box."""
+    s = Layout(task.topology).start[task.topology.end_effector]
+    return float(min(task.lo[s], task.lo[s + 1])), float(max(task.hi[s], task.hi[s + 1]))
+
+
+def _m_space(task: Task) -> tuple[np.ndarray, np.ndarray]:
+    """The task's box with the end effector's rod columns replaced by the ``(Re m, Im m)``
+    rectangle (:func:`~.coupler.m_limits`)."""
+    layout, c = Layout(task.topology), _coupler(task)
+    s, rod = layout.start[task.topology.end_effector], layout.start[c.tip] + c.rod
+    orientation = dict(zip(layout.movable, task.orientations))[task.topology.end_effector]
+    lo, hi = task.lo.copy(), task.hi.copy()
+    lo[s:s + 2], hi[s:s + 2] = m_limits(orientation, c.flip, _rod_limits(task)[1] / task.lo[rod])
+    return lo, hi
+
+
+def _complex(points: np.ndarray) -> np.ndarray:
+    return points[..., 0] + 1j * points[..., 1]
+
+
+def coupler_box_bounds(task: Task, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``(n,)`` of boxes ``lo``, ``hi`` in the coupler's ``m`` space (:func:`_m_space`;
+    :func:`~.coupler.coupler_bound` over the base's and tip's disks, inf where the box holds no
+    linkage of the class) and the weights to split them by: the ``m`` columns weigh what a unit
+    of ``m`` adds to the disks' radius, ``rho_P + rho_D``, relative to ``|m|`` and ``|1 - m|``."""
+    layout, t, c = Layout(task.topology), task.topology, _coupler(task)
+    s, rod = layout.start[t.end_effector], layout.start[c.tip] + c.rod
+    with np.errstate(invalid="ignore", divide="ignore"):
+        disks, _, empty = _enclosures(task, lo, hi, task.min_sin)
+    (p, rho_p), (d, rho_d) = disks[c.base], disks[c.tip]
+    mlo, mhi = lo[:, s:s + 2], hi[:, s:s + 2]
+    limits = _rod_limits(task)
+    empty |= m_empty(mlo, mhi, lo[:, rod], hi[:, rod], *limits)
+    bound = np.maximum.reduce([
+        coupler_bound(_complex(p) - _complex(task.target), _complex(d) - _complex(p), rho_p, rho_d, mlo, mhi),
+        *(_length_fit(task.target, centre, rho, np.maximum(shortest, limits[0]), np.minimum(longest, limits[1]))
+          for centre, rho, (shortest, longest) in ((p, rho_p, m_rods(mlo, mhi, lo[:, rod], hi[:, rod], 0.0)),
+                                                   (d, rho_d, m_rods(mlo, mhi, lo[:, rod], hi[:, rod], 1.0))))])
+    weights = layout.split_weights(hi)
+    reach = (np.abs(mlo).max(-1) + np.abs(mhi).max(-1)) / 2 + 1
+    weights[:, s:s + 2] = ((rho_p + rho_d).max(-1) / reach)[:, None]
+    weights[:, :4] *= np.where(disks[0][1][:, 0] > CRANK_RES, CRANK_FIRST, 1.0)[:, None]
+    return np.where(empty, np.inf, bound), weights
+
+
+def _centres(task: Task, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Parameters (rods, not ``m``) of linkages of the boxes: their centres; for a coupler, each
+    box twice, with the end effector's rods of the rectangle's centre ``m`` and of the best ``m``
+    in the rectangle for the centre's base and tip (:func:`~.coupler.best_m`)."""
+    x, c = (lo + hi) / 2, _coupler(task)
+    if not c:
+        return x
+    layout = Layout(task.topology)
+    s, rod = layout.start[task.topology.end_effector], layout.start[c.tip] + c.rod
+    with np.errstate(invalid="ignore", divide="ignore"):
+        positions, _ = _positions(task, x)
+        p, d = _complex(positions[:, :, c.base]), _complex(positions[:, :, c.tip])
+        fitted = best_m(p - _complex(task.target), d - p)
+    fitted = np.clip(fitted.real, lo[:, s], hi[:, s]) + 1j * np.clip(fitted.imag, lo[:, s + 1], hi[:, s + 1])
+    out = np.concatenate([x, x])
+    m = np.concatenate([x[:, s] + 1j * x[:, s + 1], fitted])
+    rods = np.abs(m) * out[:, rod], np.abs(1 - m) * out[:, rod]
+    out[:, s], out[:, s + 1] = rods if c.flip > 0 else rods[::-1]
+    return out
