@@ -42,7 +42,7 @@ from ..enumeration import topologies_up_to
 from ..target import normalize
 from ..topology import Topology, validate_topology
 from .record import ClassBound, ClassStatement, TopologyBound, rms_rel
-from .search import Layout, Task, TaskResult, run_task
+from .search import Layout, Task, TaskResult, orientation_choices, run_task
 
 __all__ = ["class_bound", "class_tasks", "ClassBound", "ClassStatement", "TopologyBound", "rms_rel",
            "REL_TOL", "CELLS", "WAVE"]
@@ -91,8 +91,7 @@ def class_tasks(target_unit: np.ndarray, topology: Topology, *, box: float, min_
     layout = Layout(topology)
     lo, hi = layout.initial_box(box, min_length)
     tasks = []
-    orientations_all = itertools.product((1, -1), repeat=len(layout.movable))
-    for seed, (direction, orientations, cell) in enumerate(itertools.product((1, -1), list(orientations_all),
+    for seed, (direction, orientations, cell) in enumerate(itertools.product((1, -1), orientation_choices(topology),
                                                                              range(cells))):
         cell_lo, cell_hi = lo.copy(), hi.copy()
         cell_lo[3], cell_hi[3] = 2 * math.pi * cell / cells, 2 * math.pi * (cell + 1) / cells

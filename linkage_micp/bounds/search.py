@@ -14,6 +14,7 @@ numbers depend on its inputs alone.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -25,14 +26,18 @@ from ..anchor_bounds import interval_fit
 from ..kinematics import crank_angles, dyad
 from ..linkage import FIXED, MOTOR, MOVABLE, Linkage, Motor, Node
 from ..topology import Topology
-from .coupler import Coupler, best_m, coupler_bound, coupler_of, m_empty, m_limits, m_rods
+from .coupler import Coupler, coupler_bound, coupler_of, w_empty, w_limits
 from .centred import assembles, centre_jacobian, convex_lower_bound, interval_jacobian, remainder_radius
 from .enclosure import dyad_disk, dyad_set, fixed_disk, motor_disk, nearest_distance, outside_box
 
-__all__ = ["Layout", "Task", "TaskResult", "box_bounds", "coupler_box_bounds", "evaluate", "run_task"]
+__all__ = ["Layout", "Task", "TaskResult", "box_bounds", "coupler_box_bounds", "evaluate", "orientation_choices",
+           "run_task"]
 
 BATCH = 2048
-"""Boxes bounded at once."""
+"""Boxes bounded at once, at least."""
+SHARE = 16
+"""A batch is at least this share of the open boxes: each batch copies the open set, so fixed
+batches would cost time quadratic in it."""
 STARTS = 2
 """Random linkages polished at the start of a task (:func:`_seeded`)."""
 MAX_OPEN = 400_000
@@ -177,9 +182,11 @@ def _propagate(task: Task, lo: np.ndarray, hi: np.ndarray, threshold: float) -> 
     return np.where(empty, np.inf, bound)
 
 
-def _enclosures(task: Task, lo: np.ndarray, hi: np.ndarray, min_sin: float) -> tuple[list, dict, np.ndarray]:
+def _enclosures(task: Task, lo: np.ndarray, hi: np.ndarray, min_sin: float,
+                stop: int | None = None) -> tuple[list, dict, np.ndarray] | tuple[list, np.ndarray]:
     """Every node's disks but the end effector's in the topology's order (:mod:`.enclosure`),
-    the end effector's set ``S``, and which boxes hold no linkage of the class."""
+    the end effector's set ``S``, and which boxes hold no linkage of the class; with ``stop``,
+    only the disks of the nodes before ``stop`` and the boxes they show empty."""
     layout, t = Layout(task.topology), task.topology
     angles = task.direction * crank_angles(len(task.target))
     sign = dict(zip(layout.movable, task.orientations))
@@ -187,6 +194,8 @@ def _enclosures(task: Task, lo: np.ndarray, hi: np.ndarray, min_sin: float) -> t
     empty = np.zeros(len(lo), dtype=bool)
     for i, kind in enumerate(t.kinds):
         s = layout.start[i]
+        if i == stop:
+            return disks, empty
         if kind == MOTOR:
             centre, radius = motor_disk(lo[:, :4], hi[:, :4], angles)
         elif kind == FIXED:
@@ -308,7 +317,7 @@ def _split(lo: np.ndarray, hi: np.ndarray, weights: np.ndarray) -> tuple[np.ndar
 def run_task(task: Task) -> TaskResult:
     """Branch-and-bound of one subtree (module docstring): best first (the :data:`BATCH` open
     boxes of smallest bound), depth first (the newest) while more than :data:`MAX_OPEN` are open."""
-    lo, hi = _m_space(task) if _coupler(task) else (task.lo, task.hi)
+    lo, hi = _w_space(task) if _coupler(task) else (task.lo, task.hi)
     lo, hi, floor = lo[None].copy(), hi[None].copy(), np.zeros(1)
     upper, best = _seeded(task)
     boxes = 0
@@ -351,11 +360,12 @@ def _seeded(task: Task) -> tuple[float, np.ndarray | None]:
 
 def _next_batch(floor: np.ndarray) -> np.ndarray:
     """Indices of the next boxes to bound (module docstring of :func:`run_task`)."""
-    if len(floor) <= BATCH:
+    size = max(BATCH, len(floor) // SHARE)
+    if len(floor) <= size:
         return np.arange(len(floor))
     if len(floor) > MAX_OPEN:
-        return np.arange(len(floor) - BATCH, len(floor))
-    return np.sort(np.argpartition(floor, BATCH)[:BATCH])
+        return np.arange(len(floor) - size, len(floor))
+    return np.sort(np.argpartition(floor, size)[:size])
 
 
 def _attained(task: Task, centres: np.ndarray, upper: float, best: np.ndarray | None) -> tuple[float, np.ndarray | None]:
@@ -372,8 +382,16 @@ def _attained(task: Task, centres: np.ndarray, upper: float, best: np.ndarray | 
 
 
 def _coupler(task: Task) -> Coupler | None:
-    """The task's coupler structure (:mod:`.coupler`) when it branches on ``m``."""
+    """The task's coupler structure (:mod:`.coupler`) when it branches on ``w``."""
     return coupler_of(task.topology) if task.coupler else None
+
+
+def orientation_choices(topology: Topology) -> list[tuple[int, ...]]:
+    """The movable nodes' orientations the subtrees of ``topology`` fix: all, but a coupler's
+    tip (:mod:`.coupler`) only +1, since its bound holds for both of the tip's orientations."""
+    layout, coupler = Layout(topology), coupler_of(topology)
+    return [o for o in itertools.product((1, -1), repeat=len(layout.movable))
+            if coupler is None or o[layout.movable.index(coupler.tip)] == 1]
 
 
 def _bounded(task: Task, lo: np.ndarray, hi: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
@@ -389,14 +407,23 @@ def _rod_limits(task: Task) -> tuple[float, float]:
     return float(min(task.lo[s], task.lo[s + 1])), float(max(task.hi[s], task.hi[s + 1]))
 
 
-def _m_space(task: Task) -> tuple[np.ndarray, np.ndarray]:
-    """The task's box with the end effector's rod columns replaced by the ``(Re m, Im m)``
-    rectangle (:func:`~.coupler.m_limits`)."""
+def _columns(task: Task) -> tuple[int, int, int]:
+    """The first columns of the end effector (``w`` in the coupler's space), of the tip's rod to
+    the base and of its rod to the anchor."""
     layout, c = Layout(task.topology), _coupler(task)
-    s, rod = layout.start[task.topology.end_effector], layout.start[c.tip] + c.rod
+    tip = layout.start[c.tip]
+    return layout.start[task.topology.end_effector], tip + c.rod, tip + 1 - c.rod
+
+
+def _w_space(task: Task) -> tuple[np.ndarray, np.ndarray]:
+    """The task's box with the end effector's rod columns replaced by the ``(Re w, Im w)``
+    rectangle (:func:`~.coupler.w_limits`)."""
+    layout, c = Layout(task.topology), _coupler(task)
+    s = _columns(task)[0]
     orientation = dict(zip(layout.movable, task.orientations))[task.topology.end_effector]
+    shortest, longest = _rod_limits(task)
     lo, hi = task.lo.copy(), task.hi.copy()
-    lo[s:s + 2], hi[s:s + 2] = m_limits(orientation, c.flip, _rod_limits(task)[1] / task.lo[rod])
+    lo[s:s + 2], hi[s:s + 2] = w_limits(orientation, c.flip, longest / shortest)
     return lo, hi
 
 
@@ -405,46 +432,45 @@ def _complex(points: np.ndarray) -> np.ndarray:
 
 
 def coupler_box_bounds(task: Task, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds ``(n,)`` of boxes ``lo``, ``hi`` in the coupler's ``m`` space (:func:`_m_space`;
-    :func:`~.coupler.coupler_bound` over the base's and tip's disks, inf where the box holds no
-    linkage of the class) and the weights to split them by: the ``m`` columns weigh what a unit
-    of ``m`` adds to the disks' radius, ``rho_P + rho_D``, relative to ``|m|`` and ``|1 - m|``."""
-    layout, t, c = Layout(task.topology), task.topology, _coupler(task)
-    s, rod = layout.start[t.end_effector], layout.start[c.tip] + c.rod
+    """Bounds ``(n,)`` of boxes ``lo``, ``hi`` in the coupler's ``w`` space (:func:`_w_space`):
+    the larger of :func:`~.coupler.coupler_bound` and the end effector's length fit from the
+    base, inf where the box holds no linkage of the class; and the weights to split them by:
+    the crank's columns first (:data:`CRANK_RES`), the ``w`` columns by how far a unit of ``w``
+    moves ``D*`` (``max |q_t - p_t|``), the eliminated rods 0."""
+    t, c = task.topology, _coupler(task)
+    s, rod, other = _columns(task)
     with np.errstate(invalid="ignore", divide="ignore"):
-        disks, _, empty = _enclosures(task, lo, hi, task.min_sin)
-    (p, rho_p), (d, rho_d) = disks[c.base], disks[c.tip]
-    mlo, mhi = lo[:, s:s + 2], hi[:, s:s + 2]
-    limits = _rod_limits(task)
-    empty |= m_empty(mlo, mhi, lo[:, rod], hi[:, rod], *limits)
-    bound = np.maximum.reduce([
-        coupler_bound(_complex(p) - _complex(task.target), _complex(d) - _complex(p), rho_p, rho_d, mlo, mhi),
-        *(_length_fit(task.target, centre, rho, np.maximum(shortest, limits[0]), np.minimum(longest, limits[1]))
-          for centre, rho, (shortest, longest) in ((p, rho_p, m_rods(mlo, mhi, lo[:, rod], hi[:, rod], 0.0)),
-                                                   (d, rho_d, m_rods(mlo, mhi, lo[:, rod], hi[:, rod], 1.0))))])
-    weights = layout.split_weights(hi)
-    reach = (np.abs(mlo).max(-1) + np.abs(mhi).max(-1)) / 2 + 1
-    weights[:, s:s + 2] = ((rho_p + rho_d).max(-1) / reach)[:, None]
+        disks, empty = _enclosures(task, lo, hi, task.min_sin, stop=c.tip)
+    (p, rho_p), (b, rho_b) = disks[c.base], disks[c.anchor]
+    shortest, longest = _rod_limits(task)
+    empty |= w_empty(lo[:, s:s + 2], hi[:, s:s + 2], longest / shortest)
+    q, pc = _complex(task.target), _complex(p)
+    bound = np.maximum(coupler_bound(q, pc, rho_p, _complex(b), rho_b, lo[:, s:s + 2], hi[:, s:s + 2], lo[:, other],
+                                     hi[:, other], task.box),
+                       _length_fit(task.target, p, rho_p, shortest, longest))
+    weights = Layout(t).split_weights(hi)
+    weights[:, s:s + 2] = np.abs(q - pc).max(-1)[:, None]
+    weights[:, [rod, other]] = 0.0
     weights[:, :4] *= np.where(disks[0][1][:, 0] > CRANK_RES, CRANK_FIRST, 1.0)[:, None]
     return np.where(empty, np.inf, bound), weights
 
 
 def _centres(task: Task, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Parameters (rods, not ``m``) of linkages of the boxes: their centres; for a coupler, each
-    box twice, with the end effector's rods of the rectangle's centre ``m`` and of the best ``m``
-    in the rectangle for the centre's base and tip (:func:`~.coupler.best_m`)."""
+    """Parameters (rods, not ``w``) of a linkage of each box: its centre; for a coupler, the
+    tip's rods the best fits of ``D*_t`` (:mod:`.coupler`) at the centre's ``w``: ``L`` the mean of
+    ``|D*_t - P_t|``, ``l2`` of ``|D*_t - B_t|``, and the end effector's rods ``|m| L``,
+    ``|1 - m| L``."""
     x, c = (lo + hi) / 2, _coupler(task)
     if not c:
         return x
-    layout = Layout(task.topology)
-    s, rod = layout.start[task.topology.end_effector], layout.start[c.tip] + c.rod
+    s, rod, other = _columns(task)
     with np.errstate(invalid="ignore", divide="ignore"):
         positions, _ = _positions(task, x)
-        p, d = _complex(positions[:, :, c.base]), _complex(positions[:, :, c.tip])
-        fitted = best_m(p - _complex(task.target), d - p)
-    fitted = np.clip(fitted.real, lo[:, s], hi[:, s]) + 1j * np.clip(fitted.imag, lo[:, s + 1], hi[:, s + 1])
-    out = np.concatenate([x, x])
-    m = np.concatenate([x[:, s] + 1j * x[:, s + 1], fitted])
-    rods = np.abs(m) * out[:, rod], np.abs(1 - m) * out[:, rod]
-    out[:, s], out[:, s + 1] = rods if c.flip > 0 else rods[::-1]
-    return out
+        p, b = _complex(positions[:, :, c.base]), _complex(positions[:, :, c.anchor])
+        w = x[:, s] + 1j * x[:, s + 1]
+        star = (1 - w[:, None]) * p + w[:, None] * _complex(task.target)
+        x[:, rod], x[:, other] = np.abs(star - p).mean(-1), np.abs(star - b).mean(-1)
+        m = 1 / w
+    rods = np.abs(m) * x[:, rod], np.abs(1 - m) * x[:, rod]
+    x[:, s], x[:, s + 1] = rods if c.flip > 0 else rods[::-1]
+    return x
