@@ -13,14 +13,18 @@ centred (mean-value) bound (:mod:`linkage_micp.bounds.centred`): one subtree, a 
 (T = 10, 5 degree angles) that local fits from random four-bars reach, searched to the same
 budget of boxes (``results/class_bounds/cell.{md,json}``).
 
+Each row gives the boxes bounded per second (of the whole run, workers together). ``--workers
+N`` runs the subtrees on a local Dask cluster of N workers (``full_seconds<S>_workers<N>``).
+
 Usage::
 
-    python benchmarks/class_bounds.py [SECONDS per run, default 120]
+    python benchmarks/class_bounds.py [SECONDS per run, default 120] [--workers N]
     python benchmarks/class_bounds.py --cell [BOXES per run, default 30000]
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import sys
@@ -35,6 +39,7 @@ from linkage_micp.bounds.search import Layout, Task, _polish, evaluate, run_task
 from linkage_micp.enumeration import enumerate_topologies
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import compact_five_node
+from linkage_micp.runner import Runner
 from linkage_micp.synthesis import size_micp_options
 from linkage_micp.target import load_target, normalize
 
@@ -77,10 +82,31 @@ def cell(argv: list[str]) -> None:
                   {"machine": info, "centre_sum_sq": fit, "rows": rows})
 
 
+def _workers(argv: list[str]) -> tuple[list[str], int]:
+    """``argv`` without ``--workers N``, and N (1: serial)."""
+    if "--workers" not in argv:
+        return argv, 1
+    k = argv.index("--workers")
+    return argv[:k] + argv[k + 2:], int(argv[k + 1])
+
+
 def main(argv: list[str]) -> None:
     if argv[:1] == ["--cell"]:
         return cell(argv[1:])
-    limit = float(argv[0]) if argv else 120.0
+    rest, workers = _workers(argv)
+    limit = float(rest[0]) if rest else 120.0
+    runner = Runner(workers=workers) if workers > 1 else None
+    with runner if runner is not None else contextlib.nullcontext():
+        rows, info = _runs(limit, runner)
+    lines = [f"# Class bounds ({limit:g} s per run, {workers} worker{'s' * (workers > 1)})", "", machine_line(info), "",
+             f"Command: `{command('class_bounds.py', argv)}`", "",
+             *table(["run", *COLUMNS, "boxes_per_s"], [list(r.values()) for r in rows])]
+    write_results("class_bounds", "full" + option_suffix(seconds=(limit, 120.0), workers=(workers, 1)), lines,
+                  {"machine": info, "workers": workers, "rows": rows})
+
+
+def _runs(limit: float, runner: Runner | None) -> tuple[list[dict], dict]:
+    """The four runs of the module docstring, each stopped at ``limit`` seconds."""
     five = simulate(compact_five_node(), 10).end_effector_path
     options = size_micp_options(normalize(five)[1], compact_five_node(), max_nodes=5)
     micp_sin, five_degrees = math.sin(2 * math.pi / options.sectors), math.sin(math.radians(5))
@@ -91,15 +117,11 @@ def main(argv: list[str]) -> None:
     info, rows = machine(), []
     for name, target, topologies, cutoff, min_sin in runs:
         result = class_bound(target, topologies, box=options.box, min_length=options.min_length, min_sin=min_sin,
-                             cutoff=cutoff, time_limit=limit)
+                             cutoff=cutoff, time_limit=limit, runner=runner)
         record = result.to_dict()
-        rows.append({"run": name, **{k: record[k] for k in COLUMNS}})
+        rows.append({"run": name, **{k: record[k] for k in COLUMNS}, "boxes_per_s": result.boxes / result.seconds})
         print(json.dumps(rows[-1]), flush=True)
-    info = finish_machine(info)
-    lines = [f"# Class bounds ({limit:g} s per run)", "", machine_line(info), "",
-             f"Command: `{command('class_bounds.py', argv)}`", "",
-             *table(["run", *COLUMNS], [list(r.values()) for r in rows])]
-    write_results("class_bounds", "full" + option_suffix(seconds=(limit, 120.0)), lines, {"machine": info, "rows": rows})
+    return rows, finish_machine(info)
 
 
 if __name__ == "__main__":

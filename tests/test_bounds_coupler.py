@@ -26,7 +26,8 @@ def _task(q, rng, **changes) -> Task:
     lo, hi = Layout(FOUR_BAR).initial_box(1.5, 0.1)
     settings = dict(topology=FOUR_BAR, direction=int(rng.choice((1, -1))),
                     orientations=tuple(int(v) for v in rng.choice((1, -1), 2)), lo=lo, hi=hi, target=q, box=1.5,
-                    min_sin=MIN_SIN, cutoff=math.inf, rel_tol=0.5, abs_tol=1e-12, max_boxes=10**6, deadline=None)
+                    min_sin=MIN_SIN, cutoff=math.inf, rel_tol=0.5, abs_tol=1e-12, max_boxes=10**6, deadline=None,
+                    coupler=True)
     return Task(**{**settings, **changes})
 
 
@@ -112,4 +113,4 @@ def test_class_tasks_fix_only_the_end_effector_orientation_of_a_coupler():
     q = normalize(simulate(compact_five_node(), 6).end_effector_path)[0]
     tasks = class_tasks(q, FOUR_BAR, box=1.5, min_length=0.1, min_sin=MIN_SIN, rel_tol=1.0, abs_tol=1e-12,
                         max_boxes=10, deadline=None, cells=2)
-    assert len(tasks) == 2 * 2 * 2 and {t.orientations[0] for t in tasks} == {1}
+    assert len(tasks) == 2 * 2 * 2 and {t.orientations[0] for t in tasks} == {1} and all(t.coupler for t in tasks)

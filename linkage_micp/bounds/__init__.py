@@ -96,7 +96,7 @@ def class_tasks(target_unit: np.ndarray, topology: Topology, *, box: float, min_
         cell_lo, cell_hi = lo.copy(), hi.copy()
         cell_lo[3], cell_hi[3] = 2 * math.pi * cell / cells, 2 * math.pi * (cell + 1) / cells
         tasks.append(Task(topology, direction, orientations, cell_lo, cell_hi, target_unit, box, min_sin, math.inf,
-                          rel_tol, abs_tol, max_boxes, deadline, seed))
+                          rel_tol, abs_tol, max_boxes, deadline, seed, coupler=True))
     return tasks
 
 

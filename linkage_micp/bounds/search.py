@@ -133,9 +133,11 @@ class Task:
     deadline: float | None
     seed: int = 0
     centred: bool = True
-    coupler: bool = True
-    """Branch on the coupler scalar ``m`` instead of the end effector's rods where the topology
-    has one (:mod:`.coupler`); False: enclose the end effector as every other node."""
+    coupler: bool = False
+    """Branch on the coupler's ``w`` (:mod:`.coupler`) instead of the end effector's and the tip's
+    rods where the topology has one (the tasks of ``class_tasks``, whose orientations are
+    :func:`orientation_choices`; the rods' ranges of ``lo``, ``hi`` then only limit ``w``);
+    False: enclose the end effector as every other node."""
 
 
 @dataclass(frozen=True)
