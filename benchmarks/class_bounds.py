@@ -13,6 +13,9 @@ centred (mean-value) bound (:mod:`linkage_micp.bounds.centred`): one subtree, a 
 (T = 10, 5 degree angles) that local fits from random four-bars reach, searched to the same
 budget of boxes (``results/class_bounds/cell.{md,json}``).
 
+``--tasks`` runs each subtree of that four-bar (MICP angles, cutoff ``w``) alone to a budget of
+boxes: which complete, in how many boxes and seconds (``results/class_bounds/tasks.{md,json}``).
+
 Each row gives the boxes bounded per second (of the whole run, workers together). ``--workers
 N`` runs the subtrees on a local Dask cluster of N workers (``full_seconds<S>_workers<N>``).
 
@@ -20,6 +23,7 @@ Usage::
 
     python benchmarks/class_bounds.py [SECONDS per run, default 120] [--workers N]
     python benchmarks/class_bounds.py --cell [BOXES per run, default 30000]
+    python benchmarks/class_bounds.py --tasks [BOXES per subtree, default 200000]
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from dataclasses import replace
 import numpy as np
 
 from _common import TARGETS, command, finish_machine, machine, machine_line, option_suffix, table, write_results
-from linkage_micp.bounds import class_bound
+from linkage_micp.bounds import class_bound, class_tasks
 from linkage_micp.bounds.search import Layout, Task, _polish, evaluate, run_task
 from linkage_micp.enumeration import enumerate_topologies
 from linkage_micp.kinematics import simulate
@@ -82,6 +86,33 @@ def cell(argv: list[str]) -> None:
                   {"machine": info, "centre_sum_sq": fit, "rows": rows})
 
 
+def tasks(argv: list[str]) -> None:
+    """Every subtree of the four-bar of ``compact_five_node`` (T = 10, MICP angles, cutoff 1e-4)
+    run alone to a budget of boxes: which complete, in how many boxes and seconds."""
+    boxes = int(argv[0]) if argv else 200_000
+    five = simulate(compact_five_node(), 10).end_effector_path
+    q, norm = normalize(five)
+    options = size_micp_options(norm, compact_five_node(), max_nodes=5)
+    subtrees = class_tasks(q, enumerate_topologies(4)[0], box=options.box, min_length=options.min_length,
+                           min_sin=math.sin(2 * math.pi / options.sectors), rel_tol=1.0, abs_tol=1e-12,
+                           max_boxes=boxes, deadline=None)
+    info, rows = machine(), []
+    for k, task in enumerate(subtrees):
+        started = time.time()
+        result = run_task(replace(task, cutoff=1e-4))
+        seconds = time.time() - started
+        rows.append({"task": k, "direction": task.direction, "orientations": str(task.orientations),
+                     "phase_cell": f"[{task.lo[3]:.3f}, {task.hi[3]:.3f}]", "complete": result.complete,
+                     "lower": result.lower, "upper": result.upper, "boxes": result.boxes, "seconds": seconds,
+                     "boxes_per_s": result.boxes / seconds})
+        print(json.dumps(rows[-1]), flush=True)
+    info = finish_machine(info)
+    lines = [f"# The four-bar subtrees of compact_five_node, cutoff 1e-4 ({boxes} boxes each at most)", "",
+             machine_line(info), "", f"Command: `{command('class_bounds.py', ['--tasks', *argv])}`", "",
+             *table(list(rows[0]), [list(r.values()) for r in rows])]
+    write_results("class_bounds", "tasks" + option_suffix(boxes=(boxes, 200_000)), lines, {"machine": info, "rows": rows})
+
+
 def _workers(argv: list[str]) -> tuple[list[str], int]:
     """``argv`` without ``--workers N``, and N (1: serial)."""
     if "--workers" not in argv:
@@ -93,6 +124,8 @@ def _workers(argv: list[str]) -> tuple[list[str], int]:
 def main(argv: list[str]) -> None:
     if argv[:1] == ["--cell"]:
         return cell(argv[1:])
+    if argv[:1] == ["--tasks"]:
+        return tasks(argv[1:])
     rest, workers = _workers(argv)
     limit = float(rest[0]) if rest else 120.0
     runner = Runner(workers=workers) if workers > 1 else None
