@@ -7,7 +7,10 @@ bounded below by ``sum_d dist(q_d, S_d)^2``, ``S_d`` the end effector's enclosur
 ``d`` (:mod:`.enclosure`, propagated dyad by dyad in the topology's order); box centres
 evaluated exactly, and the best of each batch polished by local least squares, give attained
 errors of linkages of the class (upper bounds). A box is pruned when its bound reaches the
-threshold ``min(cutoff, upper / (1 + rel_tol) - abs_tol)``. The search is depth first in
+threshold ``min(cutoff, upper / (1 + rel_tol) - abs_tol)``. A task with ``coupler`` set (those of
+``class_tasks``) on a topology whose end effector is a coupler point branches on ``w`` instead of
+the end effector's and the tip's rods and is bounded by :mod:`.coupler`, the crank's columns
+split first. The search is depth first in
 vectorized batches; the budget is counted in boxes and wall time only stops it, so a task's
 numbers depend on its inputs alone.
 """
