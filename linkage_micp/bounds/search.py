@@ -7,13 +7,17 @@ bounded below by ``sum_d dist(q_d, S_d)^2``, ``S_d`` the end effector's enclosur
 ``d`` (:mod:`.enclosure`, propagated dyad by dyad in the topology's order); box centres
 evaluated exactly, and the best of each batch polished by local least squares, give attained
 errors of linkages of the class (upper bounds). A box is pruned when its bound reaches the
-threshold ``min(cutoff, upper / (1 + rel_tol) - abs_tol)``. The search is depth first in
+threshold ``min(cutoff, upper / (1 + rel_tol) - abs_tol)``. A task with ``coupler`` set (those of
+``class_tasks``) on a topology whose end effector is a coupler point branches on ``w`` instead of
+the end effector's and the tip's rods and is bounded by :mod:`.coupler`, the crank's columns
+split first. The search is depth first in
 vectorized batches; the budget is counted in boxes and wall time only stops it, so a task's
 numbers depend on its inputs alone.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -25,13 +29,18 @@ from ..anchor_bounds import interval_fit
 from ..kinematics import crank_angles, dyad
 from ..linkage import FIXED, MOTOR, MOVABLE, Linkage, Motor, Node
 from ..topology import Topology
+from .coupler import Coupler, coupler_bound, coupler_of, w_empty, w_limits
 from .centred import assembles, centre_jacobian, convex_lower_bound, interval_jacobian, remainder_radius
 from .enclosure import dyad_disk, dyad_set, fixed_disk, motor_disk, nearest_distance, outside_box
 
-__all__ = ["Layout", "Task", "TaskResult", "box_bounds", "evaluate", "run_task"]
+__all__ = ["Layout", "Task", "TaskResult", "box_bounds", "coupler_box_bounds", "evaluate", "orientation_choices",
+           "run_task"]
 
 BATCH = 2048
-"""Boxes bounded at once."""
+"""Boxes bounded at once, at least."""
+SHARE = 16
+"""A batch is at least this share of the open boxes: each batch copies the open set, so fixed
+batches would cost time quadratic in it."""
 STARTS = 2
 """Random linkages polished at the start of a task (:func:`_seeded`)."""
 MAX_OPEN = 400_000
@@ -41,6 +50,12 @@ CENTRED_RADIUS = 0.1
 this (normalized units): on wider boxes its remainder exceeds the enclosures (measured on the
 four-bar of ``compact_five_node``: the remainder equals the end effector's disk radius near 0.05
 and is 1.4 times it at 0.15), and it costs several times their time."""
+
+CRANK_RES = 0.02
+"""A coupler task splits the crank's columns first (weight :data:`CRANK_FIRST`) while the crank
+pin's disk is wider than this (normalized units): the pin's length fit prunes whole crank cells
+before the other parameters are split."""
+CRANK_FIRST = 1e3
 
 
 @dataclass(frozen=True)
@@ -121,6 +136,11 @@ class Task:
     deadline: float | None
     seed: int = 0
     centred: bool = True
+    coupler: bool = False
+    """Branch on the coupler's ``w`` (:mod:`.coupler`) instead of the end effector's and the tip's
+    rods where the topology has one (the tasks of ``class_tasks``, whose orientations are
+    :func:`orientation_choices`; the rods' ranges of ``lo``, ``hi`` then only limit ``w``);
+    False: enclose the end effector as every other node."""
 
 
 @dataclass(frozen=True)
@@ -167,9 +187,11 @@ def _propagate(task: Task, lo: np.ndarray, hi: np.ndarray, threshold: float) -> 
     return np.where(empty, np.inf, bound)
 
 
-def _enclosures(task: Task, lo: np.ndarray, hi: np.ndarray, min_sin: float) -> tuple[list, dict, np.ndarray]:
+def _enclosures(task: Task, lo: np.ndarray, hi: np.ndarray, min_sin: float,
+                stop: int | None = None) -> tuple[list, dict, np.ndarray] | tuple[list, np.ndarray]:
     """Every node's disks but the end effector's in the topology's order (:mod:`.enclosure`),
-    the end effector's set ``S``, and which boxes hold no linkage of the class."""
+    the end effector's set ``S``, and which boxes hold no linkage of the class; with ``stop``,
+    only the disks of the nodes before ``stop`` and the boxes they show empty."""
     layout, t = Layout(task.topology), task.topology
     angles = task.direction * crank_angles(len(task.target))
     sign = dict(zip(layout.movable, task.orientations))
@@ -177,6 +199,8 @@ def _enclosures(task: Task, lo: np.ndarray, hi: np.ndarray, min_sin: float) -> t
     empty = np.zeros(len(lo), dtype=bool)
     for i, kind in enumerate(t.kinds):
         s = layout.start[i]
+        if i == stop:
+            return disks, empty
         if kind == MOTOR:
             centre, radius = motor_disk(lo[:, :4], hi[:, :4], angles)
         elif kind == FIXED:
@@ -284,9 +308,9 @@ def _threshold(task: Task, upper: float) -> float:
     return min(task.cutoff, upper / (1 + task.rel_tol) - task.abs_tol)
 
 
-def _split(task: Task, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bisect every box across its widest weighted side."""
-    axis = np.argmax((hi - lo) * Layout(task.topology).split_weights(hi), axis=1)
+def _split(lo: np.ndarray, hi: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bisect every box across its widest side weighted by ``weights`` ``(n, p)``."""
+    axis = np.argmax((hi - lo) * weights, axis=1)
     rows = np.arange(len(lo))
     cut = (lo[rows, axis] + hi[rows, axis]) / 2
     upper_lo, lower_hi = lo.copy(), hi.copy()
@@ -298,7 +322,8 @@ def _split(task: Task, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.n
 def run_task(task: Task) -> TaskResult:
     """Branch-and-bound of one subtree (module docstring): best first (the :data:`BATCH` open
     boxes of smallest bound), depth first (the newest) while more than :data:`MAX_OPEN` are open."""
-    lo, hi, floor = task.lo[None].copy(), task.hi[None].copy(), np.zeros(1)
+    lo, hi = _w_space(task) if _coupler(task) else (task.lo, task.hi)
+    lo, hi, floor = lo[None].copy(), hi[None].copy(), np.zeros(1)
     upper, best = _seeded(task)
     boxes = 0
     while len(lo):
@@ -308,16 +333,17 @@ def run_task(task: Task) -> TaskResult:
         open_lo, open_hi, open_floor = lo[rest], hi[rest], floor[rest]
         lo, hi = lo[pick], hi[pick]
         boxes += len(lo)
-        bound = np.maximum(floor[pick], box_bounds(task, lo, hi, _threshold(task, upper)))
-        upper, best = _attained(task, (lo + hi) / 2, upper, best)
+        bound, weights = _bounded(task, lo, hi, _threshold(task, upper))
+        bound = np.maximum(floor[pick], bound)
+        upper, best = _attained(task, _centres(task, lo, hi), upper, best)
         keep = bound < _threshold(task, upper)
-        lo, hi, bound = lo[keep], hi[keep], bound[keep]
+        lo, hi, bound, weights = lo[keep], hi[keep], bound[keep], weights[keep]
         live = open_floor < _threshold(task, upper)
         open_lo, open_hi, open_floor = open_lo[live], open_hi[live], open_floor[live]
         if len(lo) and (boxes >= task.max_boxes or (task.deadline is not None and time.time() > task.deadline)):
             floor = min(float(bound.min()), float(open_floor.min(initial=math.inf)))
             return TaskResult(max(0.0, min(_threshold(task, upper), floor)), upper, best, boxes, False)
-        lo, hi = _split(task, lo, hi)
+        lo, hi = _split(lo, hi, weights)
         lo, hi = np.concatenate([open_lo, lo]), np.concatenate([open_hi, hi])
         floor = np.concatenate([open_floor, bound, bound])
     return TaskResult(max(0.0, _threshold(task, upper)), upper, best, boxes, True)
@@ -339,11 +365,12 @@ def _seeded(task: Task) -> tuple[float, np.ndarray | None]:
 
 def _next_batch(floor: np.ndarray) -> np.ndarray:
     """Indices of the next boxes to bound (module docstring of :func:`run_task`)."""
-    if len(floor) <= BATCH:
+    size = max(BATCH, len(floor) // SHARE)
+    if len(floor) <= size:
         return np.arange(len(floor))
     if len(floor) > MAX_OPEN:
-        return np.arange(len(floor) - BATCH, len(floor))
-    return np.sort(np.argpartition(floor, BATCH)[:BATCH])
+        return np.arange(len(floor) - size, len(floor))
+    return np.sort(np.argpartition(floor, size)[:size])
 
 
 def _attained(task: Task, centres: np.ndarray, upper: float, best: np.ndarray | None) -> tuple[float, np.ndarray | None]:
@@ -357,3 +384,98 @@ def _attained(task: Task, centres: np.ndarray, upper: float, best: np.ndarray | 
         if polished < upper:
             upper, best = polished, x
     return upper, best
+
+
+def _coupler(task: Task) -> Coupler | None:
+    """The task's coupler structure (:mod:`.coupler`) when it branches on ``w``."""
+    return coupler_of(task.topology) if task.coupler else None
+
+
+def orientation_choices(topology: Topology) -> list[tuple[int, ...]]:
+    """The movable nodes' orientations the subtrees of ``topology`` fix: all, but a coupler's
+    tip (:mod:`.coupler`) only +1, since its bound holds for both of the tip's orientations."""
+    layout, coupler = Layout(topology), coupler_of(topology)
+    return [o for o in itertools.product((1, -1), repeat=len(layout.movable))
+            if coupler is None or o[layout.movable.index(coupler.tip)] == 1]
+
+
+def _bounded(task: Task, lo: np.ndarray, hi: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``(n,)`` of the search's boxes and the weights ``(n, p)`` to split them by."""
+    if _coupler(task):
+        return coupler_box_bounds(task, lo, hi)
+    return box_bounds(task, lo, hi, threshold), Layout(task.topology).split_weights(hi)
+
+
+def _rod_limits(task: Task) -> tuple[float, float]:
+    """The shortest and longest end-effector rod of the task's box."""
+    s = Layout(task.topology).start[task.topology.end_effector]
+    return float(min(task.lo[s], task.lo[s + 1])), float(max(task.hi[s], task.hi[s + 1]))
+
+
+def _columns(task: Task) -> tuple[int, int, int]:
+    """The first columns of the end effector (``w`` in the coupler's space), of the tip's rod to
+    the base and of its rod to the anchor."""
+    layout, c = Layout(task.topology), _coupler(task)
+    tip = layout.start[c.tip]
+    return layout.start[task.topology.end_effector], tip + c.rod, tip + 1 - c.rod
+
+
+def _w_space(task: Task) -> tuple[np.ndarray, np.ndarray]:
+    """The task's box with the end effector's rod columns replaced by the ``(Re w, Im w)``
+    rectangle (:func:`~.coupler.w_limits`)."""
+    layout, c = Layout(task.topology), _coupler(task)
+    s = _columns(task)[0]
+    orientation = dict(zip(layout.movable, task.orientations))[task.topology.end_effector]
+    shortest, longest = _rod_limits(task)
+    lo, hi = task.lo.copy(), task.hi.copy()
+    lo[s:s + 2], hi[s:s + 2] = w_limits(orientation, c.flip, longest / shortest)
+    return lo, hi
+
+
+def _complex(points: np.ndarray) -> np.ndarray:
+    return points[..., 0] + 1j * points[..., 1]
+
+
+def coupler_box_bounds(task: Task, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``(n,)`` of boxes ``lo``, ``hi`` in the coupler's ``w`` space (:func:`_w_space`):
+    the larger of :func:`~.coupler.coupler_bound` and the end effector's length fit from the
+    base, inf where the box holds no linkage of the class; and the weights to split them by:
+    the crank's columns first (:data:`CRANK_RES`), the ``w`` columns by how far a unit of ``w``
+    moves ``D*`` (``max |q_t - p_t|``), the eliminated rods 0."""
+    t, c = task.topology, _coupler(task)
+    s, rod, other = _columns(task)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        disks, empty = _enclosures(task, lo, hi, task.min_sin, stop=c.tip)
+    (p, rho_p), (b, rho_b) = disks[c.base], disks[c.anchor]
+    shortest, longest = _rod_limits(task)
+    empty |= w_empty(lo[:, s:s + 2], hi[:, s:s + 2], longest / shortest)
+    q, pc = _complex(task.target), _complex(p)
+    bound = np.maximum(coupler_bound(q, pc, rho_p, _complex(b), rho_b, lo[:, s:s + 2], hi[:, s:s + 2], lo[:, other],
+                                     hi[:, other], task.box),
+                       _length_fit(task.target, p, rho_p, shortest, longest))
+    weights = Layout(t).split_weights(hi)
+    weights[:, s:s + 2] = np.abs(q - pc).max(-1)[:, None]
+    weights[:, [rod, other]] = 0.0
+    weights[:, :4] *= np.where(disks[0][1][:, 0] > CRANK_RES, CRANK_FIRST, 1.0)[:, None]
+    return np.where(empty, np.inf, bound), weights
+
+
+def _centres(task: Task, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Parameters (rods, not ``w``) of a linkage of each box: its centre; for a coupler, the
+    tip's rods the best fits of ``D*_t`` (:mod:`.coupler`) at the centre's ``w``: ``L`` the mean of
+    ``|D*_t - P_t|``, ``l2`` of ``|D*_t - B_t|``, and the end effector's rods ``|m| L``,
+    ``|1 - m| L``."""
+    x, c = (lo + hi) / 2, _coupler(task)
+    if not c:
+        return x
+    s, rod, other = _columns(task)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        positions, _ = _positions(task, x)
+        p, b = _complex(positions[:, :, c.base]), _complex(positions[:, :, c.anchor])
+        w = x[:, s] + 1j * x[:, s + 1]
+        star = (1 - w[:, None]) * p + w[:, None] * _complex(task.target)
+        x[:, rod], x[:, other] = np.abs(star - p).mean(-1), np.abs(star - b).mean(-1)
+        m = 1 / w
+    rods = np.abs(m) * x[:, rod], np.abs(1 - m) * x[:, rod]
+    x[:, s], x[:, s + 1] = rods if c.flip > 0 else rods[::-1]
+    return x
