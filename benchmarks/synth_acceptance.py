@@ -17,7 +17,7 @@ the summary gives the median wall time. The cases run as tasks of `linkage_micp.
     .venv/bin/python benchmarks/synth_acceptance.py [--seeds 5] [--workers 2] [--time-limit 60]
 
 Writes ``benchmarks/results/synth_acceptance/full.{md,json}`` (``full_seeds<N>`` for other ``--seeds``,
-``_time-limit<S>`` appended for ``--time-limit``).
+``_time-limit<S>`` appended for ``--time-limit``, ``_<LABEL>`` for ``--label``).
 """
 
 from __future__ import annotations
@@ -84,6 +84,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--time-limit", type=float, help="--time-limit of every synth run (default: synth's own)")
+    parser.add_argument("--label", help="appended to the variant name (e.g. 'before' and 'after' a change)")
     add_runner_arguments(parser, default=1)   # serial unless asked
     args = parser.parse_args()
     info = machine()
@@ -103,10 +104,27 @@ def main() -> None:
                      f"{r.get('micp', '-')} |")
     info = finish_machine(info)
     median = float(np.median([r["wall_s"] for r in rows]))
+    stages = _median_stages(rows)
     lines += ["", f"**{len(ok)} of {len(rows)}** within 60 s, assembling, rms_rel < 1e-4; median wall time to exit "
-              f"{median:.1f} s.", "", machine_line(info)]
+              f"{median:.1f} s.", "",
+              "Median seconds per stage (the reports' `stage_times`; the rest of the wall time is starting Python, "
+              "imports, reading the target and writing the files): "
+              + (", ".join(f"{k} {v:.2f}" for k, v in stages.items()) or "-") + ".", "", machine_line(info)]
     name = "full" + option_suffix(seeds=(args.seeds, 5), **{"time-limit": (args.time_limit, None)})
-    write_results(STEM, name, lines, {"machine": info, "rows": rows, "median_wall_s": median})
+    name += f"_{args.label}" if args.label else ""
+    write_results(STEM, name, lines, {"machine": info, "rows": rows, "median_wall_s": median,
+                                      "median_stage_s": stages})
+
+
+def _median_stages(rows: list[dict]) -> dict[str, float]:
+    """The median over the runs of each stage's seconds (a stage a run lacks counts as 0 there),
+    and of their sum as ``total``."""
+    times = [r.get("stage_times", {}) for r in rows if r["exit"] == 0]
+    names = sorted({name for t in times for name in t})
+    stages = {name: float(np.median([t.get(name, 0.0) for t in times])) for name in names}
+    if times:
+        stages["total"] = float(np.median([sum(t.values()) for t in times]))
+    return stages
 
 
 if __name__ == "__main__":
