@@ -19,11 +19,16 @@ from .scene import (_FAIL, _PATH, _PATH_ZORDER, _Samples, _bounds, _dense, _lock
                     _style_axes)
 
 if TYPE_CHECKING:
+    from PIL import Image
     from matplotlib.artist import Artist
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.axes import Axes
     from matplotlib.transforms import Bbox
 
 __all__ = ["animate"]
+
+_PALETTE_SIZE = 255
+"""Colours cut from the frames for the GIF's one palette; its last entry is pure white."""
 
 
 class _Scene(NamedTuple):
@@ -128,23 +133,81 @@ def animate(
     crank passes each sample at its matched angle, where it is marked met, with its whisker. A
     linkage that locks is drawn as far as it assembles in every frame. The static parts are
     rendered once and the moving ones blitted onto them (what matplotlib's ``PillowWriter`` does,
-    without redrawing the axes every frame); pillow writes the looping GIF.
+    without redrawing the axes every frame); the frames share one palette (:func:`_palette_frames`)
+    and pillow writes the looping GIF.
     """
-    from PIL import Image
-
     ax, draw, angles = _animation_scene(linkage, frames, target, title, labels, dpi, blit=True, timing=timing,
                                         closed=closed, drawing=drawing)
     canvas = ax.figure.canvas
     canvas.draw()  # the static parts once; each frame blits the moving artists onto a copy of them
     background = canvas.copy_from_bbox(ax.figure.bbox)
-    images = []
-    for frame in range(len(angles)):
+    still = _pixels(canvas)
+    count = len(angles)
+    sheet = sorted({0, count // 2, count - 1})   # for the palette: the static scene, the moving parts, the whole path
+    changes, picks = [], []
+    for frame in range(count):
         artists = draw(frame)
         canvas.restore_region(background)
         for artist in sorted(artists, key=lambda a: a.get_zorder()):
             ax.draw_artist(artist)
-        images.append(Image.frombuffer("RGBA", canvas.get_width_height(), canvas.buffer_rgba()).convert("RGB"))
+        pixels = _pixels(canvas)
+        moved = np.flatnonzero(pixels != still)
+        changes.append((moved, pixels.ravel()[moved]))
+        if frame in sheet:
+            picks.append(pixels)
     path_gif = Path(path_gif)
-    images[0].save(path_gif, format="GIF", save_all=True, append_images=images[1:],
-                   duration=round(1000 / fps), loop=0)
+    first, *rest = _palette_frames(still, changes, _palette(picks))
+    first.save(path_gif, format="GIF", save_all=True, append_images=rest, duration=round(1000 / fps), loop=0)
     return path_gif
+
+
+def _pixels(canvas: FigureCanvasAgg) -> np.ndarray:
+    """A copy of the Agg canvas's pixels, one little-endian ``0xAABBGGRR`` word each ``(H, W)``."""
+    return np.array(canvas.buffer_rgba()).view("<u4")[:, :, 0]
+
+
+def _rgb(words: np.ndarray) -> np.ndarray:
+    """Words of :func:`_pixels` as RGB, ``(..., 3)`` uint8."""
+    return np.stack([words & 255, (words >> 8) & 255, (words >> 16) & 255], axis=-1).astype(np.uint8)
+
+
+def _palette(picks: list[np.ndarray]) -> np.ndarray:
+    """``(256, 3)`` uint8: :data:`_PALETTE_SIZE` colours cut (median cut) from a sheet of the
+    frames ``picks`` (:func:`_pixels`), then pure white."""
+    from PIL import Image
+
+    sheet = Image.fromarray(_rgb(np.concatenate(picks, axis=0)))
+    cut = sheet.quantize(_PALETTE_SIZE, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    colours = np.array(cut.getpalette()[: 3 * _PALETTE_SIZE], dtype=np.uint8).reshape(-1, 3)
+    return np.vstack([colours, np.full((256 - len(colours), 3), 255, dtype=np.uint8)])
+
+
+def _palette_frames(still: np.ndarray, changes: list[tuple[np.ndarray, np.ndarray]],
+                    palette: np.ndarray) -> list[Image.Image]:
+    """The GIF's frames as palette images sharing ``palette``: frame ``i`` is the static scene
+    ``still`` (:func:`_pixels`) with the pixels ``changes[i]`` (flat indices, their words), every
+    colour mapped to its nearest palette entry (Euclidean in RGB, no dithering), so white stays
+    exactly white.
+
+    Quantizing each frame to its own palette, as pillow does by default, cost most of the time of
+    writing a GIF (about 3 s of 72 frames), and pillow's mapping to a given palette goes through
+    a coarse colour cache that tints the white background. Here each distinct colour of the
+    animation is matched once. One palette also keeps a colour from flickering between frames.
+    """
+    from PIL import Image
+
+    words = np.concatenate([still.ravel(), *(values for _, values in changes)])
+    colours, inverse = np.unique(words, return_inverse=True)
+    distance = ((_rgb(colours)[:, None, :].astype(np.int32) - palette[None, :, :].astype(np.int32)) ** 2).sum(axis=2)
+    indices = distance.argmin(axis=1).astype(np.uint8)[inverse.ravel()]
+    still_indices, offset = indices[: still.size], still.size
+    flat = palette.ravel().tolist()
+    frames = []
+    for moved, values in changes:
+        frame = still_indices.copy()
+        frame[moved] = indices[offset: offset + len(values)]
+        offset += len(values)
+        image = Image.fromarray(frame.reshape(still.shape), mode="P")
+        image.putpalette(flat)
+        frames.append(image)
+    return frames
