@@ -8,10 +8,12 @@ T in 10..16 equal crank steps, is written as a target CSV; then the command
 command's own time limit), and its `linkage.json` is
 re-simulated by the independent simulator of `tests/independent_sim.py` (written only from
 shared/linkage-format.md). Goal: every run returns within 60 s with a linkage that assembles over
-the full cycle with rms_rel < 1e-4. The target CSV holds 9 significant digits
-(:func:`linkage_micp.target.save_target`), so an exact answer should end the run early: each row
-records the wall time to exit, the MICP's round statuses or why it was skipped (`report.json`), and
-the summary gives the median wall time. The cases run as tasks of `linkage_micp.runner.Runner`
+the full cycle with rms_rel < 1e-4. The target CSV holds each coordinate's ``repr``, 17
+significant digits (:func:`linkage_micp.target.save_target`), so its exactness tolerance is the
+floor, rms_rel 1e-10 (:func:`linkage_micp.target.exact_tolerance`), and an exact answer should end
+the run early: each row records the wall time to exit, the CPU time of the run (its work, which a
+loaded machine stretches far less), the MICP's round statuses or why it was skipped
+(`report.json`), and the summary gives the medians and the median seconds of each stage. The cases run as tasks of `linkage_micp.runner.Runner`
 (`--workers N` runs N at once; their time limits then share the machine's cores).
 
     .venv/bin/python benchmarks/synth_acceptance.py [--seeds 5] [--workers 2] [--time-limit 60]
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import subprocess
 import sys
 import tempfile
@@ -52,12 +55,14 @@ def case(k: int, seed: int, folder: Path, time_limit: float | None = None) -> di
     target = sim.end_effector_path(doc, samples)
     csv = save_target(folder / f"k{k}_s{seed}.csv", target)
     out = folder / f"k{k}_s{seed}"
-    started = time.perf_counter()
     limit = [] if time_limit is None else ["--time-limit", f"{time_limit:g}"]
+    cpu = _children_cpu()
+    started = time.perf_counter()
     run = subprocess.run([sys.executable, "-m", "linkage_micp.cli", "synth", str(csv), "--max-nodes", str(k),
                           "--out", str(out), *limit], capture_output=True, text=True)
     wall = time.perf_counter() - started
-    row = {"K": k, "seed": seed, "T": samples, "scale": scale, "exit": run.returncode, "wall_s": wall}
+    row = {"K": k, "seed": seed, "T": samples, "scale": scale, "exit": run.returncode, "wall_s": wall,
+           "cpu_s": _children_cpu() - cpu}
     if run.returncode == 0:
         found = json.loads((out / "linkage.json").read_text())
         path = sim.end_effector_path(found, samples)
@@ -69,6 +74,13 @@ def case(k: int, seed: int, folder: Path, time_limit: float | None = None) -> di
     else:
         row.update(stderr=run.stderr.strip().splitlines()[-1:])
     return row
+
+
+def _children_cpu() -> float:
+    """User + system CPU seconds of this process's finished children (the synth run and its solver
+    processes): the run's work, which a loaded machine stretches far less than its wall time."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def _pipeline(out: Path) -> dict:
@@ -96,23 +108,25 @@ def main() -> None:
     limit = "default time limit" if args.time_limit is None else f"--time-limit {args.time_limit:g}"
     lines = [f"# `linkage-micp synth` acceptance (random K-node targets, {limit})", "",
              f"command: `{command('synth_acceptance.py', sys.argv[1:])}`", "",
-             "| K | seed | T | scale | exit | nodes | rms_rel | assembles | wall (s) | MICP |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| K | seed | T | scale | exit | nodes | rms_rel | assembles | wall (s) | CPU (s) | MICP |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['K']} | {r['seed']} | {r['T']} | {r['scale']:.1f} | {r['exit']} | {r.get('nodes', '-')} | "
                      f"{r.get('rms_rel', float('nan')):.2e} | {r.get('assembles', '-')} | {r['wall_s']:.1f} | "
+                     f"{r['cpu_s']:.1f} | "
                      f"{r.get('micp', '-')} |")
     info = finish_machine(info)
     median = float(np.median([r["wall_s"] for r in rows]))
+    median_cpu = float(np.median([r["cpu_s"] for r in rows]))
     stages = _median_stages(rows)
     lines += ["", f"**{len(ok)} of {len(rows)}** within 60 s, assembling, rms_rel < 1e-4; median wall time to exit "
-              f"{median:.1f} s.", "",
+              f"{median:.1f} s (CPU time: median {median_cpu:.1f} s).", "",
               "Median seconds per stage (the reports' `stage_times`; the rest of the wall time is starting Python, "
               "imports, reading the target and writing the files): "
               + (", ".join(f"{k} {v:.2f}" for k, v in stages.items()) or "-") + ".", "", machine_line(info)]
     name = "full" + option_suffix(seeds=(args.seeds, 5), **{"time-limit": (args.time_limit, None)})
     name += f"_{args.label}" if args.label else ""
-    write_results(STEM, name, lines, {"machine": info, "rows": rows, "median_wall_s": median,
+    write_results(STEM, name, lines, {"machine": info, "rows": rows, "median_wall_s": median, "median_cpu_s": median_cpu,
                                       "median_stage_s": stages})
 
 
