@@ -11,6 +11,9 @@ files. Three tools do that:
 * :func:`atomic_directory` -- a temporary directory next to the target, renamed into place only
   on success; a previous output directory is replaced as a whole. A directory holding anything
   but previous outputs is refused (so ``--out .`` cannot wipe a project).
+* :func:`write_concurrently` -- several files written at once, each but the first by a forked
+  child process (where forking is safe), so a figure and an animation take the time of the
+  longer, not of both.
 * :func:`reserve` -- an exclusive, non-blocking ``fcntl.flock`` on ``.NAME.lock`` beside the
   directory, held from before the search until the files are in place; a second run into the
   same directory gets :class:`~linkage_micp.errors.OutputBusyError` at once. The lock is
@@ -30,16 +33,20 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import pickle
 import shutil
+import signal
+import sys
 import tempfile
-from collections.abc import Callable, Iterator
+import threading
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import TypeVar
 
 from .errors import LinkageMicpError, OptionsError, OutputBusyError
 
 __all__ = ["RESULT_FILES", "is_result_entry", "check_directory", "reserve", "atomic_path", "atomic_directory",
-           "read_input"]
+           "write_concurrently", "read_input"]
 
 T = TypeVar("T")
 
@@ -148,6 +155,79 @@ def atomic_directory(path: str | Path, replaceable: Callable[[Path], bool] = is_
                 shutil.rmtree(old)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_concurrently(writers: Mapping[str, Callable[[], Path]]) -> dict[str, Path]:
+    """Run the file ``writers`` (name -> a function that writes one file and returns its path) at
+    once and return their paths by name, in the order given.
+
+    The first runs in this process, each other one in a forked child process, which the parent
+    waits for (so the files are all written when this returns). Forking happens only where it
+    is safe: on Linux, from a process running one thread; elsewhere, and for a single writer,
+    they run in turn. A child ignores SIGINT and SIGTERM (the parent decides what a signal
+    does; ``synth`` lets the files be finished) and leaves by ``os._exit``. An exception in a
+    child is raised again in the parent (as a LinkageMicpError with its text when it cannot be
+    pickled); when several writers fail, the first one's exception is raised.
+    """
+    items = list(writers.items())
+    if len(items) < 2 or not _can_fork():
+        return {name: write() for name, write in items}
+    sys.stdout.flush()
+    sys.stderr.flush()
+    children = [(name, *_fork(write)) for name, write in items[1:]]
+    outcomes: dict[str, tuple[bool, object]] = {}
+    try:
+        outcomes[items[0][0]] = (True, items[0][1]())
+    except BaseException as exc:
+        outcomes[items[0][0]] = (False, exc)
+    for name, pid, reader in children:
+        outcomes[name] = _join(name, pid, reader)
+    for name, _ in items:
+        ok, value = outcomes[name]
+        if not ok:
+            raise value
+    return {name: outcomes[name][1] for name, _ in items}
+
+
+def _can_fork() -> bool:
+    """Whether :func:`write_concurrently` may fork: Linux, and no thread but this one."""
+    return sys.platform.startswith("linux") and threading.active_count() == 1
+
+
+def _fork(write: Callable[[], Path]) -> tuple[int, int]:
+    """A child process running ``write``, its outcome pickled to a pipe: (pid, read end)."""
+    reader, writer = os.pipe()
+    pid = os.fork()
+    if pid:
+        os.close(writer)
+        return pid, reader
+    try:   # the child: never returns
+        os.close(reader)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        try:
+            outcome = (True, write())
+        except BaseException as exc:
+            outcome = (False, exc)
+        try:
+            payload = pickle.dumps(outcome)
+        except Exception:
+            payload = pickle.dumps((False, LinkageMicpError(f"{type(outcome[1]).__name__}: {outcome[1]}")))
+        with os.fdopen(writer, "wb") as pipe:
+            pipe.write(payload)
+    finally:
+        os._exit(0)
+
+
+def _join(name: str, pid: int, reader: int) -> tuple[bool, object]:
+    """The outcome a child of :func:`_fork` sent for writer ``name``, once it has exited."""
+    with os.fdopen(reader, "rb") as pipe:
+        payload = pipe.read()
+    _, status = os.waitpid(pid, 0)
+    if not payload:
+        return False, LinkageMicpError(f"the process writing {name} ended without a result (wait status {status}); "
+                                       "run again")
+    return pickle.loads(payload)
 
 
 def _umask() -> int:

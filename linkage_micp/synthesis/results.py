@@ -446,16 +446,19 @@ def _save_linkage(linkage: Linkage, verification: Verification, view: Mapping[st
                   animation: bool) -> dict[str, Path]:
     """``linkage.json``, ``figure.png`` and (if ``animation``) ``animation.gif`` of one verified
     linkage, its target drawn as ``view`` says (:func:`linkage_micp.display.target_view`: free
-    timing's samples at their matched angles)."""
+    timing's samples at their matched angles); the figure and the GIF are drawn at once
+    (:func:`linkage_micp.outputs.write_concurrently`)."""
+    import matplotlib.backends.backend_agg  # noqa: F401 (imported once, before the writers fork)
+
+    from ..outputs import write_concurrently
     from ..plotting import animate, save_figure
 
     folder.mkdir(parents=True, exist_ok=True)
     title = f"{len(linkage.nodes)} nodes, rms_rel {verification.error.rms_rel:.2e}"
-    written = {"linkage": linkage.save(folder / "linkage.json"),
-               "figure": save_figure(linkage, folder / "figure.png", title=title, **view)}
+    writers = {"figure": lambda: save_figure(linkage, folder / "figure.png", title=title, **view)}
     if animation:
-        written["animation"] = animate(linkage, folder / "animation.gif", **view)
-    return written
+        writers["animation"] = lambda: animate(linkage, folder / "animation.gif", **view)
+    return {"linkage": linkage.save(folder / "linkage.json"), **write_concurrently(writers)}
 
 
 def _topology_text(linkage: Linkage) -> str:
