@@ -7,10 +7,13 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image
 
+from linkage_micp.cli import main
 from linkage_micp.kinematics import simulate
 from linkage_micp.linkage import Linkage
-from linkage_micp.plotting import animate
+from linkage_micp.outputs import write_concurrently
+from linkage_micp.plotting import animate, save_figure
 from linkage_micp.plotting.animation import _animation_scene, _palette_frames, _pixels
+from linkage_micp.target import save_target
 
 from format_example import FORMAT_EXAMPLE
 
@@ -81,3 +84,21 @@ def test_pixels_are_the_canvas_words():
     rgba = np.asarray(canvas.buffer_rgba())
     assert words.shape == rgba.shape[:2]
     assert (words & 255 == rgba[:, :, 0]).all() and ((words >> 16) & 255 == rgba[:, :, 2]).all()
+
+
+def test_a_gif_written_by_a_forked_child_is_the_same_file(tmp_path):
+    target = _target()
+    alone = animate(FOUR_BAR, tmp_path / "alone.gif", frames=6, target=target)
+    written = write_concurrently({"figure": lambda: save_figure(FOUR_BAR, tmp_path / "f.png", target=target),
+                                  "animation": lambda: animate(FOUR_BAR, tmp_path / "child.gif", frames=6, target=target)})
+    assert written["animation"].read_bytes() == alone.read_bytes()
+
+
+def test_synth_writes_the_whole_turn(tmp_path):
+    csv = save_target(tmp_path / "t.csv", simulate(FOUR_BAR, 12).end_effector_path)
+    out = tmp_path / "run"
+    assert main(["synth", str(csv), "--max-nodes", "4", "--no-micp", "--time-limit", "20", "--out", str(out),
+                 "--quiet"]) == 0
+    frames = _frames(out / "animation.gif")
+    assert len(frames) == 72 and tuple(frames[0][0, 0]) == (255, 255, 255)
+    assert Image.open(out / "figure.png").format == "PNG"

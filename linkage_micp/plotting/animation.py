@@ -198,8 +198,7 @@ def _palette_frames(still: np.ndarray, changes: list[tuple[np.ndarray, np.ndarra
 
     words = np.concatenate([still.ravel(), *(values for _, values in changes)])
     colours, inverse = np.unique(words, return_inverse=True)
-    distance = ((_rgb(colours)[:, None, :].astype(np.int32) - palette[None, :, :].astype(np.int32)) ** 2).sum(axis=2)
-    indices = distance.argmin(axis=1).astype(np.uint8)[inverse.ravel()]
+    indices = _nearest(_rgb(colours), palette)[inverse.ravel()]
     still_indices, offset = indices[: still.size], still.size
     flat = palette.ravel().tolist()
     frames = []
@@ -207,7 +206,16 @@ def _palette_frames(still: np.ndarray, changes: list[tuple[np.ndarray, np.ndarra
         frame = still_indices.copy()
         frame[moved] = indices[offset: offset + len(values)]
         offset += len(values)
-        image = Image.fromarray(frame.reshape(still.shape), mode="P")
-        image.putpalette(flat)
+        image = Image.fromarray(frame.reshape(still.shape))
+        image.putpalette(flat)   # an "L" image with a palette becomes a "P" image
         frames.append(image)
     return frames
+
+
+def _nearest(rgb: np.ndarray, palette: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """The index (uint8) of the ``palette`` colour nearest to each of the colours ``rgb``
+    ``(n, 3)`` (squared Euclidean distance in RGB, the first on ties), ``chunk`` colours at a time."""
+    entries = palette.astype(np.int32)[None, :, :]
+    parts = [((rgb[i: i + chunk].astype(np.int32)[:, None, :] - entries) ** 2).sum(axis=2).argmin(axis=1)
+             for i in range(0, len(rgb), chunk)]
+    return np.concatenate(parts).astype(np.uint8)
