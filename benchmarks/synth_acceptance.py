@@ -8,10 +8,11 @@ T in 10..16 equal crank steps, is written as a target CSV; then the command
 command's own time limit), and its `linkage.json` is
 re-simulated by the independent simulator of `tests/independent_sim.py` (written only from
 shared/linkage-format.md). Goal: every run returns within 60 s with a linkage that assembles over
-the full cycle with rms_rel < 1e-4. The target CSV holds each coordinate's ``repr``, 17
-significant digits (:func:`linkage_micp.target.save_target`), so its exactness tolerance is the
-floor, rms_rel 1e-10 (:func:`linkage_micp.target.exact_tolerance`), and an exact answer should end
-the run early: each row records the wall time to exit, the CPU time of the run (its work, which a
+the full cycle with rms_rel < 1e-4. The target CSV holds every coordinate to ``--digits``
+significant digits (default :data:`DIGITS` = 9, as issue #13 states its goal; ``--digits 0``:
+each float's ``repr``, 17 digits), the answer is scored against what the CSV holds, and the
+exactness tolerance follows the written precision (:func:`linkage_micp.target.exact_tolerance`;
+at 17 digits its floor, rms_rel 1e-10), so an exact answer should end the run early: each row records the wall time to exit, the CPU time of the run (its work, which a
 loaded machine stretches far less), the MICP's round statuses or why it was skipped
 (`report.json`), and the summary gives the medians and the median seconds of each stage. The cases run as tasks of `linkage_micp.runner.Runner`
 (`--workers N` runs N at once; their time limits then share the machine's cores).
@@ -41,9 +42,19 @@ from linkage_micp.references import random_linkage
 from linkage_micp.target import save_target
 
 STEM = "synth_acceptance"
+DIGITS = 9
+"""Significant digits of the target CSVs by default (issue #13: "9-digit CSVs")."""
 
 
-def case(k: int, seed: int, folder: Path, time_limit: float | None = None) -> dict:
+def rounded(points: np.ndarray, digits: int | None) -> np.ndarray:
+    """``points`` to ``digits`` significant digits (None: as they are), as a CSV written with that
+    precision holds them."""
+    if digits is None:
+        return points
+    return np.array([[float(f"{v:.{digits}g}") for v in row] for row in points])
+
+
+def case(k: int, seed: int, folder: Path, time_limit: float | None = None, digits: int | None = DIGITS) -> dict:
     """One random K-node target through ``linkage-micp synth``, scored by the independent simulator."""
     sim = tests_module("independent_sim")
     rng = np.random.default_rng([k, seed])
@@ -52,7 +63,7 @@ def case(k: int, seed: int, folder: Path, time_limit: float | None = None) -> di
     samples = int(rng.integers(10, 17))
     linkage = random_linkage(k, rng).transformed(scale, offset)
     doc = linkage.to_dict()
-    target = sim.end_effector_path(doc, samples)
+    target = rounded(sim.end_effector_path(doc, samples), digits)   # what the CSV holds
     csv = save_target(folder / f"k{k}_s{seed}.csv", target)
     out = folder / f"k{k}_s{seed}"
     limit = [] if time_limit is None else ["--time-limit", f"{time_limit:g}"]
@@ -97,11 +108,13 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--time-limit", type=float, help="--time-limit of every synth run (default: synth's own)")
     parser.add_argument("--label", help="appended to the variant name (e.g. 'before' and 'after' a change)")
+    parser.add_argument("--digits", type=int, default=DIGITS,
+                        help=f"significant digits of the target CSVs (default {DIGITS}; 0: repr, 17 digits)")
     add_runner_arguments(parser, default=1)   # serial unless asked
     args = parser.parse_args()
     info = machine()
     with tempfile.TemporaryDirectory() as tmp:
-        tasks = {f"k{k}_s{seed}": (k, seed, Path(tmp), args.time_limit)
+        tasks = {f"k{k}_s{seed}": (k, seed, Path(tmp), args.time_limit, args.digits or None)
                  for k in (4, 5, 6) for seed in range(args.seeds)}
         rows = run_tasks(args, case, tasks, describe=json.dumps)
     ok = [r for r in rows if r["exit"] == 0 and r["assembles"] and r["rms_rel"] < 1e-4 and r["wall_s"] < 60]
@@ -124,7 +137,8 @@ def main() -> None:
               "Median seconds per stage (the reports' `stage_times`; the rest of the wall time is starting Python, "
               "imports, reading the target and writing the files): "
               + (", ".join(f"{k} {v:.2f}" for k, v in stages.items()) or "-") + ".", "", machine_line(info)]
-    name = "full" + option_suffix(seeds=(args.seeds, 5), **{"time-limit": (args.time_limit, None)})
+    name = "full" + option_suffix(seeds=(args.seeds, 5), **{"time-limit": (args.time_limit, None)},
+                                  digits=(args.digits, DIGITS))
     name += f"_{args.label}" if args.label else ""
     write_results(STEM, name, lines, {"machine": info, "rows": rows, "median_wall_s": median, "median_cpu_s": median_cpu,
                                       "median_stage_s": stages})
