@@ -3,6 +3,7 @@ answers, bound the objective below, and become cuts of the MICP."""
 
 from __future__ import annotations
 
+import json
 import math
 from types import SimpleNamespace
 
@@ -122,3 +123,20 @@ def test_the_micp_gets_the_class_bounds_as_cuts(four_node):
     empty = build_model(four_node[::2], MICPOptions(max_nodes=4, sectors=6))
     _add_class_cuts(SimpleNamespace(class_bound=ClassBound.merged([_part(_rows(3, 0.0))])), empty)
     assert empty.component("class_cuts") is None, "bounds of 0 cut nothing"
+
+
+def test_synth_takes_the_class_bounds_budget(four_node, tmp_path):
+    """``--class-boxes 0`` leaves the class bounds out (the report says no class bound);
+    ``--proof-time`` reaches the run's options."""
+    from linkage_micp.cli import main
+    from linkage_micp.target import save_target
+
+    csv = save_target(tmp_path / "target.csv", four_node)
+    assert main(["synth", str(csv), "--max-nodes", "4", "--time-limit", "60", "--class-boxes", "0",
+                 "--out", str(tmp_path / "none"), "--quiet"]) == 0
+    report = json.loads((tmp_path / "none" / "report.json").read_text())
+    assert report["class_bound"] is None and report["settings"]["micp_skipped"].startswith("the answer is exact")
+    assert main(["synth", str(csv), "--max-nodes", "4", "--time-limit", "60", "--proof-time", "20",
+                 "--out", str(tmp_path / "proof"), "--quiet"]) == 0
+    report = json.loads((tmp_path / "proof" / "report.json").read_text())
+    assert report["class_bound"]["class"]["max_nodes"] == 3 and report["gap"] <= 1e-6

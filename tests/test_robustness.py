@@ -136,6 +136,8 @@ BAD_OPTIONS = {
     "seed -1": (["--max-nodes", "4", "--seed", "-1"], 2, ">= 0"),
     "min-rod 0": (["--max-nodes", "4", "--min-rod", "0"], 2, "positive number"),
     "exact-rms-rel 1": (["--max-nodes", "4", "--exact-rms-rel", "1"], 2, "< 1"),
+    "proof-time -1": (["--max-nodes", "4", "--proof-time", "-1"], 2, ">= 0"),
+    "class-boxes 1.5": (["--max-nodes", "4", "--class-boxes", "1.5"], 2, "an integer >= 0"),
 }
 
 

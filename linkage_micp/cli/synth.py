@@ -34,6 +34,12 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
                         help="rms_rel at which an answer is exact: the search stops and the MICP is skipped "
                              "(default: from the precision the target CSV is written with, at least 1e-10); "
                              "0 has the MICP try to prove an exact answer optimal")
+    parser.add_argument("--proof-time", type=number(0.0), metavar="SECONDS",
+                        help="seconds the class bounds may spend proving an exact answer optimal (default 30; "
+                             "0: an exact answer ends the run at once)")
+    parser.add_argument("--class-boxes", type=integer(0), metavar="N",
+                        help="work budget of the class bounds of the 3- and 4-node linkages, in boxes "
+                             "(default 200000; 0: none)")
     parser.add_argument("--fix-center", type=_point, metavar="X,Y", help="pin the crank centre (user units)")
     parser.add_argument("--fix-pivot", type=_point, action="append", default=[], metavar="X,Y",
                         help="a fixed pivot at this point (user units; repeatable)")
@@ -85,6 +91,12 @@ def _point(text: str) -> tuple[float, float]:
     return x, y
 
 
+def _class_keywords(args: argparse.Namespace) -> dict:
+    """``proof_time`` and ``class_boxes`` when given (else synthesize's defaults)."""
+    given = {"proof_time": args.proof_time, "class_boxes": args.class_boxes}
+    return {key: value for key, value in given.items() if value is not None}
+
+
 def _design_constraints(args: argparse.Namespace) -> list:
     """The design constraints named on the command line (linkage_micp.constraints)."""
     from ..constraints import BoundedRegion, FixedCentre, FixedPivot, ForbiddenRegion, RodLengthLimits, SizeLimits
@@ -134,7 +146,7 @@ def _synth(args: argparse.Namespace) -> int:
                                 time_limit=args.time_limit, min_transmission_angle=math.radians(args.min_angle),
                                 seed=args.seed, micp=not args.no_micp, constraints=constraints,
                                 solutions=args.solutions, samples=args.samples, timing=args.timing, closed=closed,
-                                exact_rms_rel=args.exact_rms_rel,
+                                exact_rms_rel=args.exact_rms_rel, **_class_keywords(args),
                                 progress=progress, **runner_keywords(args))
         with SIGNALS.deferred():
             written = result.save(args.out)
