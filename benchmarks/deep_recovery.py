@@ -42,7 +42,7 @@ import numpy as np
 
 from _common import (command, finish_machine, fmt, linkage_dir, machine, machine_line, option_suffix, table,
                      tests_module, variant, write_results)
-from linkage_micp.enumeration import topologies_up_to
+from linkage_micp.enumeration import redundant, topologies_up_to
 from linkage_micp.kinematics import crank_angles, simulate
 from linkage_micp.linkage import FIXED, Linkage
 from linkage_micp.references import random_linkage
@@ -55,40 +55,14 @@ GOAL = 1e-4
 """rms_rel the goal asks for (independent simulator)."""
 
 
-def _rigid_extensions(topology: Topology) -> dict[int, int]:
-    """The movable nodes whose two parents already lie on one rigid body (ground, crank, or a
-    body grown from a rod), each mapped to the number of that body: such a node moves rigidly
-    with the body, a point of a ternary link."""
-    ground = {-1} | {i for i, k in enumerate(topology.kinds) if k == FIXED}
-    bodies = [ground, {-1, 0}]
-    extension: dict[int, int] = {}
-    for n, parents in enumerate(topology.parents):
-        if parents is None:
-            continue
-        common = [b for b, body in enumerate(bodies) if set(parents) <= body]
-        if common:
-            bodies[common[0]].add(n)
-            extension[n] = common[0]
-        else:
-            bodies += [{n, parents[0]}, {n, parents[1]}]
-    return extension
-
-
 def deep(linkage: Linkage) -> bool:
     """Whether the end effector's path needs the whole chain: it hangs on a dyad neither of whose
-    parents is a fixed pivot, and no node is a rigid extension of a body whose children all are
-    rigid extensions of the same body (such a node could be left out, its children hung on the
-    body's own nodes, so a smaller linkage traces the same path)."""
+    parents is a fixed pivot, and its topology is not
+    :func:`~linkage_micp.enumeration.redundant` (a smaller linkage would trace the same path)."""
     parents = linkage.parent_indices[linkage.end_effector_index]
     if parents is None or any(linkage.nodes[p].kind == FIXED for p in parents):
         return False
-    topology = Topology.of(linkage)
-    extension = _rigid_extensions(topology)
-    for n, body in extension.items():
-        children = [c for c, pair in enumerate(topology.parents) if pair and n in pair]
-        if n != topology.end_effector and all(extension.get(c) == body for c in children):
-            return False
-    return True
+    return not redundant(Topology.of(linkage))
 
 
 def hidden_case(K: int, case: int) -> tuple[Linkage, np.ndarray]:

@@ -11,6 +11,11 @@ Two numberings of the same mechanism are the same topology: duplicates are remov
 :func:`~linkage_micp.topology.canonical_form` (a relabelling-invariant representative; the motor
 node, and through it the crank centre, is its own kind, so a fixed pivot is never exchanged with
 the driving crank). Counts: 1, 2, 8, 39, 241, 1845 topologies for ``K = 3 ... 8``.
+
+Some of them add nothing to the curves smaller ones trace (:func:`redundant`: a node that is a
+rigid point of a link all of whose children are rigid points of the same link): 0, 4, 18, 120,
+945 for ``K = 4 ... 8``. The incumbent engine's deep search (beyond ``K = 6``) skips them
+(:func:`irredundant_up_to`).
 """
 
 from __future__ import annotations
@@ -22,7 +27,8 @@ from .errors import OptionsError
 from .linkage import FIXED, MOTOR, MOVABLE
 from .topology import Topology, canonical_form, validate_topology
 
-__all__ = ["MAX_ENUMERATED_NODES", "enumerate_topologies", "topologies_up_to"]
+__all__ = ["MAX_ENUMERATED_NODES", "enumerate_topologies", "topologies_up_to", "rigid_extensions", "redundant",
+           "irredundant_up_to"]
 
 MAX_ENUMERATED_NODES = 8
 """Largest ``K`` enumerated (1845 topologies; ``K = 9`` would be tens of thousands)."""
@@ -88,3 +94,42 @@ def topologies_up_to(max_nodes: int) -> list[Topology]:
     """Every valid topology with 3 to ``max_nodes`` nodes, smallest first."""
     top = _check_size(max_nodes, "topologies_up_to")
     return [t for k in range(3, top + 1) for t in _enumerate(k)]
+
+
+def rigid_extensions(topology: Topology) -> dict[int, int]:
+    """The movable nodes whose two parents already lie on one rigid body (ground, crank, or a
+    link grown from a dyad's rod), each mapped to the number of that body: such a node moves
+    rigidly with the body, a point of a ternary (or larger) link. Bodies are numbered as found:
+    0 the ground (fixed pivots), 1 the crank, then two per dyad (its rods to either parent)."""
+    ground = {-1} | {i for i, k in enumerate(topology.kinds) if k == FIXED}
+    bodies = [ground, {-1, 0}]
+    extension: dict[int, int] = {}
+    for n, parents in enumerate(topology.parents):
+        if parents is None:
+            continue
+        common = [b for b, body in enumerate(bodies) if set(parents) <= body]
+        if common:
+            bodies[common[0]].add(n)
+            extension[n] = common[0]
+        else:
+            bodies += [{n, parents[0]}, {n, parents[1]}]
+    return extension
+
+
+def redundant(topology: Topology) -> bool:
+    """Whether a smaller topology traces every curve ``topology`` traces: some node other than
+    the end effector is a rigid point of a body (:func:`rigid_extensions`) whose children all
+    are rigid points of that same body; the node can be left out and its children hung on the
+    body's own nodes, which moves none of them."""
+    extension = rigid_extensions(topology)
+    for n, body in extension.items():
+        children = [c for c, pair in enumerate(topology.parents) if pair and n in pair]
+        if n != topology.end_effector and all(extension.get(c) == body for c in children):
+            return True
+    return False
+
+
+def irredundant_up_to(max_nodes: int) -> list[Topology]:
+    """The topologies of :func:`topologies_up_to` that are not :func:`redundant`, smallest first
+    (1 + 2 + 4 + 21 + 121 + 900 for ``K = 3 ... 8``)."""
+    return [t for t in topologies_up_to(max_nodes) if not redundant(t)]

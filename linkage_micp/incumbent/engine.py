@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..enumeration import topologies_up_to
+from ..enumeration import irredundant_up_to, topologies_up_to
 from ..errors import LinkageMicpError, OptionsError
 from ..kinematics import TrajectoryError, trajectory_error
 from ..linkage import Linkage
@@ -28,11 +28,12 @@ from ..runner import Runner
 from ..timing import MatchedTiming, check_timing, match_timing
 from ..topology import Topology
 from .fit import Fit, fit_topology
-from .halving import successive_halving
+from .halving import halving_work, successive_halving
 from .pool import FitJob, FitTask, consume_in_order, tasks_of
 
-__all__ = ["DEFAULT_WORK", "DEEP_ROUNDS", "REFINE_BELOW", "Candidate", "default_refine_below", "default_work",
-           "find_incumbents"]
+__all__ = ["DEFAULT_WORK", "DEEP_FROM", "DEEP_STARTS", "DEEP_REFINED", "DEEP_FINISH_SHARE", "KEEP", "MAX_STARTS",
+           "REFINE_BELOW", "Candidate", "deep_search", "default_starts", "searched_topologies",
+           "default_refine_below", "default_work", "find_incumbents"]
 
 DEFAULT_WORK = 1200
 """Default work budget of :func:`find_incumbents`: starts fitted to convergence, summed over its
@@ -51,20 +52,69 @@ in order). Up to K = 6 every new leader is refined (:func:`default_refine_below`
 refinement under the design constraints and the minimum angle is what ranks shape targets'
 candidates, and the search is short."""
 
-DEEP_ROUNDS = 3
-"""Rounds of successive halving the default budget pays for beyond K = 6 (:func:`default_work`):
-round 0 over every topology, then two more over the better halves."""
+DEEP_FROM = 7
+"""Smallest ``max_nodes`` of the deep search (:func:`deep_search`): from K = 7 the engine skips
+the :func:`~linkage_micp.enumeration.redundant` topologies, screens every other one with
+:data:`DEEP_STARTS` starts and runs the successive halving to its end (:func:`default_work`)."""
+
+DEEP_STARTS = 2
+"""Starts per crank direction of the deep search's round 0 (:func:`default_starts`). A fit's
+cost is mostly its Levenberg-Marquardt iterations, run on all its starts at once, so 2 starts
+cost about half as much as 8 (0.46 s against 0.94 s per 7-node topology on a quiet core) and
+reach every topology twice as soon; the halving then doubles the starts of the better half each
+round. Fewer iterations instead (1 start, 30 iterations) ranked the hidden topology of a 7-node
+target no better than chance."""
+
+DEEP_REFINED = 8
+"""Topologies whose best candidates the deep search refines at its end (the final leader alone
+up to K = 6). The least squares often stalls near an exact fit that the exact refinement then
+reaches: on hidden 8-node targets, 64-start fits of the hidden topology at rms_rel 6.2e-4,
+1.0e-4 and 5.7e-3 refined to 1.3e-5, 6.2e-6 and 2.1e-4 (0.3-1 s of Ipopt each), so the leader
+alone is too narrow a net."""
+
+DEEP_FINISH_SHARE = 0.1
+"""Share of the deep search's time budget kept for refining its :data:`DEEP_REFINED` leaders at
+its end: the fitting rounds stop at the rest, so that a search the clock stops still refines."""
+
+KEEP = 4
+"""The fewest topologies a round of :func:`find_incumbents` keeps (its ``keep``)."""
+
+MAX_STARTS = 256
+"""The most starts per crank direction of a fit of :func:`find_incumbents` (its ``max_starts``)."""
 
 
-def default_work(max_nodes: int, n_starts: int = 8, directions: int = 2) -> int:
+def deep_search(max_nodes: int) -> bool:
+    """Whether :func:`find_incumbents` over topologies of up to ``max_nodes`` nodes is the deep
+    search (from :data:`DEEP_FROM` nodes): irredundant topologies only, :data:`DEEP_STARTS`
+    starts in round 0, leaders refined only near the target (:func:`default_refine_below`)."""
+    return max_nodes >= DEEP_FROM
+
+
+def default_starts(max_nodes: int) -> int:
+    """The default ``n_starts`` of :func:`find_incumbents`: 8 up to K = 6, :data:`DEEP_STARTS`
+    in the deep search (:func:`deep_search`)."""
+    return DEEP_STARTS if deep_search(max_nodes) else 8
+
+
+def searched_topologies(max_nodes: int) -> list[Topology]:
+    """The topologies :func:`find_incumbents` fits (before its ``admit``), smallest first: every
+    one of :func:`~linkage_micp.enumeration.topologies_up_to` up to K = 6; in the deep search
+    only the irredundant ones (:func:`~linkage_micp.enumeration.irredundant_up_to`: 149 of 291
+    at K = 7, 1,049 of 2,136 at K = 8), whose curves include every curve the others trace."""
+    return irredundant_up_to(max_nodes) if deep_search(max_nodes) else topologies_up_to(max_nodes)
+
+
+def default_work(max_nodes: int, n_starts: int | None = None, directions: int = 2) -> int:
     """The default work budget of :func:`find_incumbents` for topologies of up to ``max_nodes``
-    nodes: :data:`DEFAULT_WORK` up to K = 6; beyond, :data:`DEEP_ROUNDS` rounds of successive
-    halving (each costs about one round 0: half the topologies, twice the starts), so that every
-    one of the 291 topologies of up to 7 nodes (2,136 of up to 8) is started at least once; the wall-clock
-    budget usually stops a K = 8 search first."""
-    if max_nodes <= 6:
+    nodes: :data:`DEFAULT_WORK` up to K = 6; in the deep search the whole successive halving
+    (:func:`~linkage_micp.incumbent.halving.halving_work`) over :func:`searched_topologies` from
+    ``n_starts`` (None: :func:`default_starts`) starts per direction down to :data:`KEEP`
+    topologies (K = 7: 4,716 starts; K = 8: 38,844); the wall-clock budget usually stops a
+    K = 8 search first."""
+    if not deep_search(max_nodes):
         return DEFAULT_WORK
-    return DEEP_ROUNDS * len(topologies_up_to(max_nodes)) * n_starts * directions
+    n_starts = default_starts(max_nodes) if n_starts is None else n_starts
+    return halving_work(len(searched_topologies(max_nodes)), n_starts, MAX_STARTS, KEEP) * directions
 
 
 @dataclass(frozen=True)
@@ -175,7 +225,7 @@ def default_refine_below(max_nodes: int) -> float:
     """The default ``refine_below`` of :func:`find_incumbents`: every new leader is refined up
     to K = 6 (``inf``), only those within :data:`REFINE_BELOW` beyond, as :func:`default_work`
     switches to its deep search."""
-    return math.inf if max_nodes <= 6 else REFINE_BELOW
+    return REFINE_BELOW if deep_search(max_nodes) else math.inf
 
 
 def find_incumbents(
@@ -185,11 +235,11 @@ def find_incumbents(
     time_budget: float = 30.0,
     seed: int = 0,
     refine: Callable[[Linkage, np.ndarray], object] | None = None,
-    n_starts: int = 8,
+    n_starts: int | None = None,
     rounds: int | None = None,
     work: int = DEFAULT_WORK,
-    keep: int = 4,
-    max_starts: int = 256,
+    keep: int = KEEP,
+    max_starts: int = MAX_STARTS,
     evaluate: int = 4,
     refine_top: int = 1,
     tolerance: float = 1e-10,
@@ -206,7 +256,8 @@ def find_incumbents(
 
     ``target_unit`` ``(T, 2)``: the target in normalized units (row ``d`` at crank angle
     ``2*pi*d/T``). Successive halving: round 0 fits every topology of
-    :func:`~linkage_micp.enumeration.topologies_up_to` (smallest first) with ``n_starts`` starts
+    :func:`searched_topologies` (smallest first; from K = 7 the irredundant ones) with
+    ``n_starts`` (None: :func:`default_starts`, 8, or :data:`DEEP_STARTS` from K = 7) starts
     per crank direction (:func:`fit_topology`, extra ``fit_options`` passed on: design
     ``constraints`` and their ``normalization``, ``min_sin``, ``substeps``, ...); each later round
     fits the better half (at least ``keep``) of the previous round's topologies with twice the
@@ -216,7 +267,8 @@ def find_incumbents(
     ``functools.partial(linkage_micp.refine.refine, min_transmission_angle=...)``, any callable
     returning an object with ``linkage`` and ``success`` — is applied to the ``refine_top`` best
     when the best of them beats every candidate found so far and is within ``refine_below``
-    (rms_rel; None: :func:`default_refine_below`) of the target, and once more to the final leader when it was not refined
+    (rms_rel; None: :func:`default_refine_below`) of the target, and once more to the final leader when it was not refined (from K = 7 to
+    the best of the :data:`DEEP_REFINED` best topologies, while the time lasts)
     (unsuccessful results and library errors, e.g. a failed solver, are skipped). ``admit(topology)``, when given, selects the
     topologies to fit (e.g. :func:`linkage_micp.constraints.admits` of design constraints).
     ``required_sin``: candidates whose dense-cycle ``|sin|`` falls below it (the minimum
@@ -248,6 +300,7 @@ def find_incumbents(
     """
     check_timing(timing)
     target = check_target(target_unit)
+    n_starts = default_starts(max_nodes) if n_starts is None else n_starts
     if not time_budget > 0 or (rounds is not None and rounds < 1) \
             or min(n_starts, keep, max_starts, evaluate, exact_needed, work) < 1 or refine_top < 0:
         raise OptionsError(
@@ -257,18 +310,21 @@ def find_incumbents(
         )
     refine_below = default_refine_below(max_nodes) if refine_below is None else refine_below
     scoring = _Scoring(target, timing, closed, time.perf_counter(), required_sin)
-    topologies = [t for t in topologies_up_to(max_nodes) if admit is None or admit(t)]
+    topologies = [t for t in searched_topologies(max_nodes) if admit is None or admit(t)]
     search = _Search(topologies, scoring, seed, evaluate, dict(fit_options, timing=timing, closed=closed),
-                     _Stopping(work, time_budget, tolerance, exact_needed, refine_below), refine, refine_top)
+                     _Stopping(work, time_budget, tolerance, exact_needed, refine_below,
+                               time_budget * (1.0 - DEEP_FINISH_SHARE) if deep_search(max_nodes) else time_budget),
+                     refine, refine_top)
     successive_halving(len(topologies), lambda arms, round_, starts: search.round(runner, arms, round_, starts),
                        search.rank, n_starts=n_starts, max_starts=max_starts, keep=keep, rounds=rounds)
-    search.finish()
+    search.finish(DEEP_REFINED if deep_search(max_nodes) else 1)
     return sorted(search.best.values(), key=lambda c: c.rank_key)
 
 
 @dataclass(frozen=True)
 class _Stopping:
-    """When :func:`find_incumbents` stops: ``work`` starts fitted, ``time_budget`` seconds, or
+    """When :func:`find_incumbents` stops: ``work`` starts fitted, ``time_budget`` seconds (the
+    fitting rounds after ``fitting_time``, the rest for refining the leaders), or
     ``exact_needed`` topologies within ``tolerance``."""
 
     work: int
@@ -276,6 +332,7 @@ class _Stopping:
     tolerance: float
     exact_needed: int
     refine_below: float
+    fitting_time: float
 
 
 class _Search:
@@ -301,6 +358,10 @@ class _Search:
                        self.scoring, self.evaluate, self.fit_options, fit_topology)
 
     def _in_time(self) -> bool:
+        """Whether the fitting rounds may go on (their share of the time budget is not spent)."""
+        return time.perf_counter() - self.scoring.started <= self.stopping.fitting_time
+
+    def _in_budget(self) -> bool:
         return time.perf_counter() - self.scoring.started <= self.stopping.time_budget
 
     def round(self, runner: Runner | None, arms: list[int], round_: int, starts: int) -> bool:
@@ -340,13 +401,16 @@ class _Search:
         exact = sum(not c.rank_key[0] and c.rms_rel <= self.stopping.tolerance for c in self.best.values())
         return exact < self.stopping.exact_needed
 
-    def finish(self) -> None:
-        """The final leader refined (the ``refine_top`` best of its topology's last fit are not
-        kept, so the leader alone) when it has not been; the better one kept."""
-        if self.refine is None or not self.best:
+    def finish(self, leaders: int) -> None:
+        """The best candidates of the ``leaders`` best topologies refined when they have not been
+        (the ``refine_top`` best of a topology's last fit are not kept, so its best candidate
+        alone), the better of each kept: the final leader always, the others while the time
+        budget lasts."""
+        if self.refine is None:
             return
-        index = min(self.best, key=lambda i: self.best[i].rank_key)
-        if index in self.tried:
-            return
-        refined = _refined([self.best[index]], self.scoring, self.refine)
-        self.best[index] = min([self.best[index], *refined], key=lambda c: c.rank_key)
+        for rank, index in enumerate(sorted(self.best, key=lambda i: self.best[i].rank_key)[:leaders]):
+            if rank > 0 and not self._in_budget():
+                return
+            if index not in self.tried:
+                refined = _refined([self.best[index]], self.scoring, self.refine)
+                self.best[index] = min([self.best[index], *refined], key=lambda c: c.rank_key)

@@ -12,7 +12,7 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["starts_in_round", "survivors", "successive_halving"]
+__all__ = ["starts_in_round", "survivors", "successive_halving", "halving_work"]
 
 
 def starts_in_round(n_starts: int, round_: int, max_starts: int) -> int:
@@ -42,3 +42,17 @@ def successive_halving(count: int, fit_round: Callable[[list[int], int, int], bo
             return
         alive = survivors(alive, rank, keep)
         round_ += 1
+
+
+def halving_work(count: int, n_starts: int, max_starts: int, keep: int) -> int:
+    """Starts per crank direction, summed over the fits, of :func:`successive_halving` over
+    ``count`` arms run until no more than ``keep`` are left: every round while more survive,
+    then one round over the last ``keep`` (or fewer)."""
+    alive, round_, total = count, 0, 0
+    while alive > 0:
+        total += alive * starts_in_round(n_starts, round_, max_starts)
+        if alive <= keep:
+            return total
+        alive = max(min(keep, alive), math.ceil(alive / 2))
+        round_ += 1
+    return total
