@@ -21,6 +21,7 @@ Usage::
     python benchmarks/deep_recovery.py                           # 3 cases per K, 300 s, 2 workers
     python benchmarks/deep_recovery.py --quick                   # 2 cases per K, 120 s
     python benchmarks/deep_recovery.py --quick --workers 1
+    python benchmarks/deep_recovery.py --quick --time 300 --first 3   # cases 3 and 4: other seeds
 
 Writes ``benchmarks/results/deep_recovery/<variant>.{md,json}`` and the targets and answers to
 ``results/deep_recovery/linkages/<variant>/``.
@@ -112,7 +113,8 @@ def markdown(rows: list[dict[str, Any]], budget: float, workers: int) -> list[st
               for K in sorted({r["K"] for r in rows})]
     return [f"`synth --max-nodes K --time-limit {budget:g} --workers {workers}` on hidden non-degenerate "
             "linkages, timed; rms_rel by the independent simulator at the target's crank angles. "
-            "`hidden index`: the hidden topology's position among the engine's topologies (smallest first); "
+            "`hidden index`: the hidden topology's position among all topologies of up to K nodes "
+            "(`topologies_up_to`, smallest first; the deep search fits only the irredundant ones); "
             "`topologies fitted`: how many the incumbent engine fitted before it stopped.", "", *body, "",
             "Meeting the goal: " + "; ".join(counts) + "."]
 
@@ -121,6 +123,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="2 cases per K, 120 s each")
     ap.add_argument("--cases", type=int, default=None, help="hidden linkages per K (default 3, quick 2)")
+    ap.add_argument("--first", type=int, default=1, help="number of the first case (default 1; other seeds)")
     ap.add_argument("--time", type=float, default=None, help="synth --time-limit in seconds (default 300, quick 120)")
     ap.add_argument("--workers", type=int, default=2, help="synth --workers (default 2)")
     ap.add_argument("--ks", type=int, nargs="+", default=list(KS), help="node counts (default 7 8)")
@@ -129,12 +132,12 @@ def main() -> None:
     budget = default_time if args.time is None else args.time
     cases = default_cases if args.cases is None else args.cases
     name = variant(args.quick, budget, default_time, None) + option_suffix(
-        cases=(cases, default_cases), workers=(args.workers, 2), K=(args.ks, list(KS)))
+        cases=(cases, default_cases), first=(args.first, 1), workers=(args.workers, 2), K=(args.ks, list(KS)))
     folder = linkage_dir(STEM, name)
     info = machine()
     rows = []
     for K in args.ks:
-        for case in range(1, cases + 1):
+        for case in range(args.first, args.first + cases):
             rows.append(run_case(K, case, budget, args.workers, folder))
             print(json.dumps(rows[-1], default=str), flush=True)
     info = finish_machine(info)

@@ -5,9 +5,12 @@ from itertools import combinations
 import numpy as np
 import pytest
 
-from linkage_micp.enumeration import enumerate_topologies, topologies_up_to
+from linkage_micp.enumeration import (enumerate_topologies, irredundant_up_to, redundant, rigid_extensions,
+                                      topologies_up_to)
 from linkage_micp.errors import OptionsError
-from linkage_micp.topology import are_isomorphic, canonical_form, random_topology, validate_topology
+from linkage_micp.kinematics import simulate
+from linkage_micp.linkage import Linkage
+from linkage_micp.topology import Topology, are_isomorphic, canonical_form, random_topology, validate_topology
 
 
 @pytest.mark.parametrize(("n_nodes", "count"), [(3, 1), (4, 2), (5, 8), (6, 39)])
@@ -61,3 +64,24 @@ def test_bad_sizes_raise(bad):
         enumerate_topologies(bad)
     with pytest.raises(OptionsError, match="n_nodes"):
         topologies_up_to(bad)
+
+
+@pytest.mark.parametrize(("n_nodes", "count"), [(4, 0), (5, 4), (6, 18), (7, 120)])
+def test_redundant_counts(n_nodes, count):
+    assert sum(map(redundant, enumerate_topologies(n_nodes))) == count
+    assert irredundant_up_to(n_nodes) == [t for t in topologies_up_to(n_nodes) if not redundant(t)]
+
+
+def test_a_redundant_node_left_out_moves_no_other_node():
+    """Node 3 is a rigid point of the coupler (0, 2) and the end effector hangs on (2, 3), a point
+    of the same coupler: hung on (0, 2) directly it traces the same path, node 3 left out."""
+    kinds = ("motor", "fixed", "movable", "movable", "movable")
+    topology = Topology(kinds, (None, None, (0, 1), (0, 2), (2, 3)), 4)
+    reduced = Topology(kinds[:4], (None, None, (0, 1), (0, 2)), 3)
+    assert redundant(topology) and not redundant(reduced)
+    assert rigid_extensions(topology) == {3: 2, 4: 2}
+    pose = np.array([[0.3, 0.0], [1.2, -0.4], [1.0, 0.6], [0.9, 1.3], [1.6, 1.1]])
+    full = Linkage.from_pose([0.0, 0.0], 1, pose, topology.kinds, topology.parents, end_effector=4)
+    small = Linkage.from_pose([0.0, 0.0], 1, pose[[0, 1, 2, 4]], reduced.kinds, reduced.parents, end_effector=3)
+    np.testing.assert_allclose(simulate(full, 90).end_effector_path, simulate(small, 90).end_effector_path,
+                               atol=1e-9)

@@ -6,7 +6,7 @@ import pytest
 
 from linkage_micp.incumbent import find_incumbents
 from linkage_micp.incumbent import pool
-from linkage_micp.incumbent.halving import survivors
+from linkage_micp.incumbent.halving import halving_work, successive_halving, survivors
 from linkage_micp.incumbent.pool import FitJob, FitTask, consume_in_order, tasks_of
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import random_linkage
@@ -94,3 +94,39 @@ def test_synthesize_on_two_workers_gives_the_serial_linkage():
                        workers=workers) for workers in (1, 2)]
     assert all(r.best is not None for r in runs)
     assert runs[0].best.linkage.to_json() == runs[1].best.linkage.to_json()
+
+
+def test_halving_work_counts_the_whole_schedule():
+    seen = []
+
+    def fit_round(arms, round_, starts):
+        seen.append(len(arms) * starts)
+        return len(arms) > 4
+
+    successive_halving(149, fit_round, lambda arm: arm, n_starts=2, max_starts=256, keep=4, rounds=None)
+    assert sum(seen) == halving_work(149, 2, 256, 4) == 2 * (149 + 2 * 75 + 4 * 38 + 8 * 19 + 16 * 10 + 32 * 5 + 64 * 4)
+
+
+def _deep_admit(chosen, topology):
+    """Topologies of up to 4 nodes and the ``chosen`` larger ones (module level: picklable)."""
+    return topology.size <= 4 or topology in chosen
+
+
+@pytest.mark.skipif(not dask_available(), reason="needs dask.distributed")
+def test_the_deep_search_gives_the_serial_answer_on_two_workers():
+    """K = 7 (the deep search): irredundant topologies only, screened with DEEP_STARTS starts,
+    halved; on a two-process local cluster as serially."""
+    import functools
+
+    from linkage_micp.enumeration import redundant
+    from linkage_micp.incumbent.engine import searched_topologies
+
+    chosen = tuple(t for t in searched_topologies(7) if t.size == 7)[:3]
+    options = dict(seed=5, rounds=3, time_budget=600.0, admit=functools.partial(_deep_admit, chosen))
+    target = _target(7, 8)
+    serial = find_incumbents(target, 7, **options)
+    with Runner(workers=2) as runner:
+        parallel = find_incumbents(target, 7, runner=runner, **options)
+    assert {c.topology for c in serial} == set(chosen) | {t for t in searched_topologies(4)}
+    assert not any(redundant(c.topology) for c in serial)
+    assert _summary(serial) == _summary(parallel)
