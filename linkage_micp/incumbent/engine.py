@@ -100,7 +100,8 @@ def searched_topologies(max_nodes: int) -> list[Topology]:
     """The topologies :func:`find_incumbents` fits (before its ``admit``), smallest first: every
     one of :func:`~linkage_micp.enumeration.topologies_up_to` up to K = 6; in the deep search
     only the irredundant ones (:func:`~linkage_micp.enumeration.irredundant_up_to`: 149 of 291
-    at K = 7, 1,049 of 2,136 at K = 8), whose curves include every curve the others trace."""
+    at K = 7, 1,049 of 2,136 at K = 8), whose curves include every curve the others trace (a
+    rehung node's transmission angle differs, and ``admit`` may refuse the smaller topology)."""
     return irredundant_up_to(max_nodes) if deep_search(max_nodes) else topologies_up_to(max_nodes)
 
 
