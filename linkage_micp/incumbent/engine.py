@@ -60,10 +60,11 @@ the :func:`~linkage_micp.enumeration.redundant` topologies, screens every other 
 DEEP_STARTS = 2
 """Starts per crank direction of the deep search's round 0 (:func:`default_starts`). A fit's
 cost is mostly its Levenberg-Marquardt iterations, run on all its starts at once, so 2 starts
-cost about half as much as 8 (0.46 s against 0.94 s per 7-node topology on a quiet core) and
-reach every topology twice as soon; the halving then doubles the starts of the better half each
-round. Fewer iterations instead (1 start, 30 iterations) ranked the hidden topology of a 7-node
-target no better than chance."""
+cost about half as much as 8 (0.46 s against 0.94 s per 7-node topology, one process at load
+2-3) and reach every topology twice as soon; the halving then doubles the starts of the better
+half each round. On two hidden 7-node targets a 2-start round 0 ranked the hidden topology 29th
+and 1st of 149; fewer iterations instead (1 start, 30 iterations) ranked it 84th and 78th, no
+better than chance."""
 
 DEEP_REFINED = 8
 """Topologies whose best candidates the deep search refines at its end (the final leader alone
