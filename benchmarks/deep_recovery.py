@@ -21,6 +21,7 @@ Usage::
     python benchmarks/deep_recovery.py                           # 3 cases per K, 300 s, 2 workers
     python benchmarks/deep_recovery.py --quick                   # 2 cases per K, 120 s
     python benchmarks/deep_recovery.py --quick --workers 1
+    python benchmarks/deep_recovery.py --quick --time 300 --first 3   # cases 3 and 4: other seeds
 
 Writes ``benchmarks/results/deep_recovery/<variant>.{md,json}`` and the targets and answers to
 ``results/deep_recovery/linkages/<variant>/``.
@@ -42,7 +43,7 @@ import numpy as np
 
 from _common import (command, finish_machine, fmt, linkage_dir, machine, machine_line, option_suffix, table,
                      tests_module, variant, write_results)
-from linkage_micp.enumeration import topologies_up_to
+from linkage_micp.enumeration import redundant, topologies_up_to
 from linkage_micp.kinematics import crank_angles, simulate
 from linkage_micp.linkage import FIXED, Linkage
 from linkage_micp.references import random_linkage
@@ -55,40 +56,14 @@ GOAL = 1e-4
 """rms_rel the goal asks for (independent simulator)."""
 
 
-def _rigid_extensions(topology: Topology) -> dict[int, int]:
-    """The movable nodes whose two parents already lie on one rigid body (ground, crank, or a
-    body grown from a rod), each mapped to the number of that body: such a node moves rigidly
-    with the body, a point of a ternary link."""
-    ground = {-1} | {i for i, k in enumerate(topology.kinds) if k == FIXED}
-    bodies = [ground, {-1, 0}]
-    extension: dict[int, int] = {}
-    for n, parents in enumerate(topology.parents):
-        if parents is None:
-            continue
-        common = [b for b, body in enumerate(bodies) if set(parents) <= body]
-        if common:
-            bodies[common[0]].add(n)
-            extension[n] = common[0]
-        else:
-            bodies += [{n, parents[0]}, {n, parents[1]}]
-    return extension
-
-
 def deep(linkage: Linkage) -> bool:
     """Whether the end effector's path needs the whole chain: it hangs on a dyad neither of whose
-    parents is a fixed pivot, and no node is a rigid extension of a body whose children all are
-    rigid extensions of the same body (such a node could be left out, its children hung on the
-    body's own nodes, so a smaller linkage traces the same path)."""
+    parents is a fixed pivot, and its topology is not
+    :func:`~linkage_micp.enumeration.redundant` (a smaller linkage would trace the same path)."""
     parents = linkage.parent_indices[linkage.end_effector_index]
     if parents is None or any(linkage.nodes[p].kind == FIXED for p in parents):
         return False
-    topology = Topology.of(linkage)
-    extension = _rigid_extensions(topology)
-    for n, body in extension.items():
-        children = [c for c, pair in enumerate(topology.parents) if pair and n in pair]
-        if n != topology.end_effector and all(extension.get(c) == body for c in children):
-            return False
-    return True
+    return not redundant(Topology.of(linkage))
 
 
 def hidden_case(K: int, case: int) -> tuple[Linkage, np.ndarray]:
@@ -138,7 +113,8 @@ def markdown(rows: list[dict[str, Any]], budget: float, workers: int) -> list[st
               for K in sorted({r["K"] for r in rows})]
     return [f"`synth --max-nodes K --time-limit {budget:g} --workers {workers}` on hidden non-degenerate "
             "linkages, timed; rms_rel by the independent simulator at the target's crank angles. "
-            "`hidden index`: the hidden topology's position among the engine's topologies (smallest first); "
+            "`hidden index`: the hidden topology's position among all topologies of up to K nodes "
+            "(`topologies_up_to`, smallest first; the deep search fits only the irredundant ones); "
             "`topologies fitted`: how many the incumbent engine fitted before it stopped.", "", *body, "",
             "Meeting the goal: " + "; ".join(counts) + "."]
 
@@ -147,6 +123,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="2 cases per K, 120 s each")
     ap.add_argument("--cases", type=int, default=None, help="hidden linkages per K (default 3, quick 2)")
+    ap.add_argument("--first", type=int, default=1, help="number of the first case (default 1; other seeds)")
     ap.add_argument("--time", type=float, default=None, help="synth --time-limit in seconds (default 300, quick 120)")
     ap.add_argument("--workers", type=int, default=2, help="synth --workers (default 2)")
     ap.add_argument("--ks", type=int, nargs="+", default=list(KS), help="node counts (default 7 8)")
@@ -155,12 +132,12 @@ def main() -> None:
     budget = default_time if args.time is None else args.time
     cases = default_cases if args.cases is None else args.cases
     name = variant(args.quick, budget, default_time, None) + option_suffix(
-        cases=(cases, default_cases), workers=(args.workers, 2), K=(args.ks, list(KS)))
+        cases=(cases, default_cases), first=(args.first, 1), workers=(args.workers, 2), K=(args.ks, list(KS)))
     folder = linkage_dir(STEM, name)
     info = machine()
     rows = []
     for K in args.ks:
-        for case in range(1, cases + 1):
+        for case in range(args.first, args.first + cases):
             rows.append(run_case(K, case, budget, args.workers, folder))
             print(json.dumps(rows[-1], default=str), flush=True)
     info = finish_machine(info)
