@@ -154,7 +154,7 @@ def _after_incumbents(run: Run) -> None:
     (:meth:`Run.exact`) or certified by them (the MICP is skipped and the report says why); else
     the MICP, with the class bounds as cuts, which stops once stalled
     (:data:`~linkage_micp.synthesis.micp_stage.MICP_STALL`), then, unless it certified the
-    answer, what is left goes back to the incumbent engine
+    answer or proved the constraints infeasible, what is left goes back to the incumbent engine
     (:func:`~linkage_micp.synthesis.incumbents.more_incumbents`)."""
     class_bounds(run)
     proven = certified(run) and run.settings.solutions == 1
@@ -170,7 +170,8 @@ def _after_incumbents(run: Run) -> None:
                        f"bound {run.lower_bound():.6g})")
         return
     micp_stage(run)
-    if not certified(run):
+    infeasible = bool(run.rounds) and run.rounds[0].status == "infeasible"
+    if not (certified(run) or infeasible):   # no pass after a proof either way
         more_incumbents(run)
 
 
