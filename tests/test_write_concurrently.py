@@ -4,6 +4,7 @@ their paths (and failures) handed back to the parent."""
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 import threading
 from pathlib import Path
@@ -14,6 +15,18 @@ from linkage_micp.errors import LinkageMicpError
 from linkage_micp.outputs import write_concurrently
 
 FORKS = sys.platform.startswith("linux")
+HERE = Path(__file__).resolve().parent
+
+
+def _fresh(scenario: str, tmp_path: Path) -> None:
+    """Run ``scenario(tmp_path)`` of this module in a fresh interpreter: it runs one thread, so
+    the writers fork (a test process may still hold threads of earlier tests, e.g. Dask's, and
+    then the writers run in turn)."""
+    code = (f"import sys; sys.path.insert(0, {str(HERE)!r}); import threading; from pathlib import Path; "
+            f"import test_write_concurrently as t; assert threading.active_count() == 1; "
+            f"t.{scenario}(Path({str(tmp_path)!r}))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
 
 
 def _writer(path: Path, text: str):
@@ -27,7 +40,7 @@ def _writers(tmp_path: Path) -> dict:
     return {name: _writer(tmp_path / f"{name}.txt", name) for name in ("figure", "animation", "third")}
 
 
-def test_every_file_is_written_and_its_path_returned_in_order(tmp_path):
+def _every_file_is_written_and_its_path_returned_in_order(tmp_path):
     written = write_concurrently(_writers(tmp_path))
     assert list(written) == ["figure", "animation", "third"]
     pids = {name: int(path.read_text().split()[1]) for name, path in written.items()}
@@ -49,7 +62,7 @@ def test_with_another_thread_running_the_writers_run_in_turn(tmp_path):
     assert {int(path.read_text().split()[1]) for path in written.values()} == {os.getpid()}
 
 
-def test_a_childs_exception_is_raised_in_the_parent_after_every_file_is_written(tmp_path):
+def _a_childs_exception_is_raised_in_the_parent_after_every_file_is_written(tmp_path):
     def broken() -> Path:
         raise FileNotFoundError(2, "No such file or directory", "missing/animation.gif")
 
@@ -61,7 +74,7 @@ def test_a_childs_exception_is_raised_in_the_parent_after_every_file_is_written(
     assert (tmp_path / "figure.txt").exists() and (tmp_path / "third.txt").exists()
 
 
-def test_the_parents_own_failure_waits_for_the_children(tmp_path):
+def _the_parents_own_failure_waits_for_the_children(tmp_path):
     def broken() -> Path:
         raise LinkageMicpError("figure: bad")
 
@@ -76,8 +89,7 @@ class _Unpicklable(Exception):
         raise TypeError("cannot pickle")
 
 
-@pytest.mark.skipif(not FORKS, reason="the writers fork on Linux only")
-def test_an_exception_that_cannot_be_pickled_comes_back_as_its_text(tmp_path):
+def _an_exception_that_cannot_be_pickled_comes_back_as_its_text(tmp_path):
     def broken() -> Path:
         raise _Unpicklable("the palette broke")
 
@@ -88,3 +100,20 @@ def test_an_exception_that_cannot_be_pickled_comes_back_as_its_text(tmp_path):
 def test_a_single_writer_runs_here(tmp_path):
     written = write_concurrently({"figure": _writer(tmp_path / "figure.txt", "figure")})
     assert int(written["figure"].read_text().split()[1]) == os.getpid()
+
+
+def test_every_file_is_written_and_its_path_returned_in_order(tmp_path):
+    _fresh("_every_file_is_written_and_its_path_returned_in_order", tmp_path)
+
+
+def test_a_childs_exception_is_raised_in_the_parent_after_every_file_is_written(tmp_path):
+    _fresh("_a_childs_exception_is_raised_in_the_parent_after_every_file_is_written", tmp_path)
+
+
+def test_the_parents_own_failure_waits_for_the_children(tmp_path):
+    _fresh("_the_parents_own_failure_waits_for_the_children", tmp_path)
+
+
+@pytest.mark.skipif(not FORKS, reason='the writers fork on Linux only')
+def test_an_exception_that_cannot_be_pickled_comes_back_as_its_text(tmp_path):
+    _fresh("_an_exception_that_cannot_be_pickled_comes_back_as_its_text", tmp_path)
