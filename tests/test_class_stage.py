@@ -62,12 +62,13 @@ def test_the_objective_bound_is_the_cheapest_node_count():
 
 def _run(objective, max_nodes, timing="timed"):
     best = SimpleNamespace(objective=objective)
-    settings = SimpleNamespace(max_nodes=max_nodes, options=SimpleNamespace(weight=W))
+    settings = SimpleNamespace(max_nodes=max_nodes, options=SimpleNamespace(weight=W, tolerance=1e-6))
     return SimpleNamespace(best=lambda: best, settings=settings, free=timing == "free")
 
 
 def test_only_node_counts_that_could_beat_the_answer_are_bounded():
-    assert class_sizes(_run(4 * W + 1e-20, 6)) == [3]          # an exact 4-node answer: prove 3 nodes
+    assert class_sizes(_run(4 * W + 1e-12, 6)) == [3]          # an exact 4-node answer: prove 3 nodes
+    assert class_sizes(_run(3 * W + 1e-12, 6)) == []           # nothing can beat an exact 3-node one
     assert class_sizes(_run(5 * W, 6)) == [3, 4]
     assert class_sizes(_run(0.3, 8)) == [3, 4]                 # never beyond CLASS_NODES
     assert class_sizes(_run(0.3, 3)) == [3]

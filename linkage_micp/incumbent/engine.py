@@ -206,6 +206,7 @@ def _best_candidate(
     refine_top: int,
     leader: Candidate | None,
     refine_below: float,
+    tolerance: float = 0.0,
 ) -> tuple[Candidate | None, bool]:
     """The best of one fit's ``ranked`` candidates (:meth:`_Scoring.candidates`, best first) and
     of the ``refine`` hook's results on the ``refine_top`` best of those, and whether they were
@@ -213,14 +214,21 @@ def _best_candidate(
     topologies, or None) and is within ``refine_below`` (rms_rel) of the target, where an exact
     refinement may end the search. Refinement costs more than a fit (seconds of Ipopt, in the
     process that takes the pool's results in order), and spent on every new leader far from
-    the target it would starve the search; :meth:`_Search.finish` refines the final leader."""
+    the target it would starve the search; :meth:`_Search.finish` refines the final leader. An
+    exact best (:func:`_exact`: within ``tolerance``, the angle met) is not refined: it ends the
+    search as it is, and its refinement would cost the Pyomo and Ipopt start-up alone."""
     out = [dataclasses.replace(c, time=time.perf_counter() - scoring.started) for c in ranked]
     ranked = list(out)
     tried = refine is not None and bool(ranked) and ranked[0].rms_rel <= refine_below \
-        and (leader is None or ranked[0].rank_key < leader.rank_key)
+        and not _exact(ranked[0], tolerance) and (leader is None or ranked[0].rank_key < leader.rank_key)
     if tried:
         out += _refined(ranked[:refine_top], scoring, refine)
     return min(out, key=lambda c: c.rank_key, default=None), tried
+
+
+def _exact(candidate: Candidate, tolerance: float) -> bool:
+    """``candidate`` meets the required angle and is within ``tolerance`` (rms_rel) of the target."""
+    return not candidate.rank_key[0] and candidate.rms_rel <= tolerance
 
 
 def default_refine_below(max_nodes: int) -> float:
@@ -394,25 +402,25 @@ class _Search:
         else:
             hook, leader = self.refine, min(self.best.values(), key=lambda c: c.rank_key, default=None)
         found, tried = _best_candidate(ranked, self.scoring, hook, self.refine_top, leader,
-                                       self.stopping.refine_below)
+                                       self.stopping.refine_below, self.stopping.tolerance)
         if found is not None and (index not in self.best or found.rank_key < self.best[index].rank_key):
             self.best[index] = found
             self.tried.discard(index)
             if tried:
                 self.tried.add(index)
-        exact = sum(not c.rank_key[0] and c.rms_rel <= self.stopping.tolerance for c in self.best.values())
+        exact = sum(_exact(c, self.stopping.tolerance) for c in self.best.values())
         return exact < self.stopping.exact_needed
 
     def finish(self, leaders: int) -> None:
         """The best candidates of the ``leaders`` best topologies refined when they have not been
         (the ``refine_top`` best of a topology's last fit are not kept, so its best candidate
-        alone), the better of each kept: the final leader always, the others while the time
-        budget lasts."""
+        alone), the better of each kept: the final leader always (unless exact), the others while
+        the time budget lasts."""
         if self.refine is None:
             return
         for rank, index in enumerate(sorted(self.best, key=lambda i: self.best[i].rank_key)[:leaders]):
             if rank > 0 and not self._in_budget():
                 return
-            if index not in self.tried:
+            if index not in self.tried and not _exact(self.best[index], self.stopping.tolerance):
                 refined = _refined([self.best[index]], self.scoring, self.refine)
                 self.best[index] = min([self.best[index], *refined], key=lambda c: c.rank_key)

@@ -2,7 +2,7 @@
 
 Contract: :func:`class_bounds` bounds, for every node count ``n`` from 3 to :data:`CLASS_NODES`
 (and at most ``max_nodes``) that could still beat the best verified answer (its objective above
-``w n``; nothing without one), the error of every ``n``-node linkage of the MICP's class
+``w n`` by more than ``tolerance``; nothing without one), the error of every ``n``-node linkage of the MICP's class
 (:func:`~linkage_micp.bounds.class_bound` over the topologies of ``n`` nodes, with the box and
 minimum rod length the MICP is sized with,
 :func:`~linkage_micp.synthesis.micp_stage.sized_options`, and the MICP's angle bound
@@ -41,13 +41,16 @@ incumbent passes get the rest."""
 
 def class_sizes(run: Run) -> list[int]:
     """The node counts worth bounding: 3 to ``min(max_nodes, CLASS_NODES)`` whose node cost
-    ``w n`` is below the best verified objective (none without a verified answer), and under
+    ``w n`` is below the best verified objective by more than the certificate's ``tolerance``
+    (an exact n-node answer needs no bound of n nodes; none without a verified answer), and under
     free timing only those whose every topology hangs from a fixed node."""
     best, weight = run.best(), run.settings.options.weight
     if best is None:
         return []
     top = min(run.settings.max_nodes, CLASS_NODES)
-    sizes = [n for n in range(3, top + 1) if best.objective - weight * n > 0]
+    # a count whose node cost is within the certificate's tolerance of the answer cannot move it
+    slack = run.settings.options.tolerance * max(1.0, abs(best.objective))
+    sizes = [n for n in range(3, top + 1) if best.objective - weight * n > slack]
     if run.free:
         sizes = [n for n in sizes if all(_on_circle(t) for t in enumerate_topologies(n))]
     return sizes

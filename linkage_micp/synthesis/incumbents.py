@@ -196,14 +196,15 @@ def _among(leaders: tuple[Topology, ...], admit: Callable[[Topology], bool], top
 
 def _verify_found(run: Run, found: Sequence[Candidate], label: str) -> None:
     """Verify the best few of ``found`` (``max(3, 2 k)`` for ``solutions = k``) as
-    ``<label> #<rank>``; the leader was refined by the engine, the others are refined when the
-    design constraints, alternatives or an unmet angle ask for it."""
+    ``<label> #<rank>``; the leader was refined by the engine (unless exact), the others are
+    refined when the design constraints, alternatives or an unmet angle ask for it and the
+    answer is not exact yet."""
     alternatives = run.settings.solutions > 1
     for rank, cand in enumerate(found[:max(3, 2 * run.settings.solutions)]):
         linkage = run.norm.linkage_to_user(cand.linkage)
         # Only the leader was refined: refinement imposes the constraints and the angle exactly
-        # on the others (the fits already aimed at both).
-        if run.constraints or (alternatives and rank > 0) or cand.rank_key[0]:
+        # on the others (the fits already aimed at both), unless the answer is exact already.
+        if (run.constraints or (alternatives and rank > 0) or cand.rank_key[0]) and not run.exact():
             linkage = refine_candidate(run, linkage)
         run.consider(f"{label} #{rank + 1}", linkage)
 
