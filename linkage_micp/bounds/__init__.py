@@ -160,7 +160,7 @@ def class_bound(target: ArrayLike, topology_or_max_nodes: Topology | Sequence[To
             result.complete and (row.complete if row else True))
         if result.upper < best_upper:
             best_upper = result.upper
-            best = norm.linkage_to_user(Layout(task.topology).linkage(result.best, task.direction, task.orientations))
+            best = norm.linkage_to_user(Layout(task.topology).linkage(result.best, task.direction, result.orientations))
     ordered = tuple(rows[t] for t in topologies)
     statement = ClassStatement(max_nodes, len(topologies), len(q), float(box), float(min_length), float(min_sin))
     return ClassBound(statement, min(row.lower for row in ordered), best_upper, best,

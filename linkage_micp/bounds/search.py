@@ -20,7 +20,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -34,7 +34,7 @@ from .centred import assembles, centre_jacobian, convex_lower_bound, interval_ja
 from .enclosure import dyad_disk, dyad_set, fixed_disk, motor_disk, nearest_distance, outside_box
 
 __all__ = ["Layout", "Task", "TaskResult", "box_bounds", "coupler_box_bounds", "evaluate", "orientation_choices",
-           "run_task"]
+           "run_task", "tip_variants"]
 
 BATCH = 2048
 """Boxes bounded at once, at least."""
@@ -50,6 +50,12 @@ CENTRED_RADIUS = 0.1
 this (normalized units): on wider boxes its remainder exceeds the enclosures (measured on the
 four-bar of ``compact_five_node``: the remainder equals the end effector's disk radius near 0.05
 and is 1.4 times it at 0.15), and it costs several times their time."""
+
+BOX_PENALTY, BOX_MARGIN = 100.0, 1e-4
+"""Weight of a node's excursion beyond ``(1 - BOX_MARGIN) box`` among a polish's residuals."""
+POLISH_EVERY = 4
+"""Every this many batches, the centre of the batch's box of smallest bound is polished
+(:func:`_promising`), in the class or not."""
 
 CRANK_RES = 0.02
 """A coupler task splits the crank's columns first (weight :data:`CRANK_FIRST`) while the crank
@@ -146,7 +152,8 @@ class Task:
 @dataclass(frozen=True)
 class TaskResult:
     """``lower``: every linkage of the subtree has at least this error (normalized units);
-    ``upper``, ``best``: the best attained error and its parameters (None: none met);
+    ``upper``, ``best``: the best attained error and its parameters (None: none met), with the
+    movable nodes' ``orientations`` (a coupler task's tip takes either, :func:`tip_variants`);
     ``complete``: every box was pruned."""
 
     lower: float
@@ -154,6 +161,7 @@ class TaskResult:
     best: np.ndarray | None
     boxes: int
     complete: bool
+    orientations: tuple[int, ...]
 
 
 def box_bounds(task: Task, lo: np.ndarray, hi: np.ndarray, threshold: float = math.inf) -> np.ndarray:
@@ -283,15 +291,18 @@ def _positions(task: Task, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _polish(task: Task, x0: np.ndarray) -> tuple[float, np.ndarray]:
-    """Local least-squares fit from ``x0`` within the task's box (the phase free); returns the
-    exact error of the result (inf if it left the class) and the parameters."""
+    """Local least-squares fit from ``x0`` within the task's box (the phase free), every node's
+    excursion beyond the class's box a residual (weight :data:`BOX_PENALTY`); returns the exact
+    error of the result (inf if it left the class) and the parameters."""
     lo, hi = task.lo.copy(), task.hi.copy()
     lo[3], hi[3] = -np.inf, np.inf
     end = task.topology.end_effector
 
     def residuals(x: np.ndarray) -> np.ndarray:
         positions, _ = _positions(task, np.atleast_2d(x))
-        return np.nan_to_num((positions[:, :, end] - task.target).reshape(len(positions), -1), nan=10.0)
+        outside = np.maximum(np.abs(positions) - task.box * (1 - BOX_MARGIN), 0.0).reshape(len(positions), -1)
+        fit = (positions[:, :, end] - task.target).reshape(len(positions), -1)
+        return np.nan_to_num(np.concatenate([fit, BOX_PENALTY * outside], 1), nan=10.0)
 
     def jacobian(x: np.ndarray) -> np.ndarray:
         """Forward differences, all columns in one vectorized evaluation."""
@@ -324,9 +335,11 @@ def run_task(task: Task) -> TaskResult:
     boxes of smallest bound), depth first (the newest) while more than :data:`MAX_OPEN` are open."""
     lo, hi = _w_space(task) if _coupler(task) else (task.lo, task.hi)
     lo, hi, floor = lo[None].copy(), hi[None].copy(), np.zeros(1)
-    upper, best = _seeded(task)
-    boxes = 0
+    variants = tip_variants(task)
+    upper, best, winner = _seeded(variants)
+    boxes = batches = 0
     while len(lo):
+        batches += 1
         pick = _next_batch(floor)
         rest = np.ones(len(lo), dtype=bool)
         rest[pick] = False
@@ -335,32 +348,54 @@ def run_task(task: Task) -> TaskResult:
         boxes += len(lo)
         bound, weights = _bounded(task, lo, hi, _threshold(task, upper))
         bound = np.maximum(floor[pick], bound)
-        upper, best = _attained(task, _centres(task, lo, hi), upper, best)
+        centres = _centres(task, lo, hi)
+        upper, best, winner = _attained(variants, centres, (upper, best, winner))
+        if batches % POLISH_EVERY == 0 and np.isfinite(bound).any():
+            upper, best, winner = _promising(variants, centres[int(np.argmin(bound))], (upper, best, winner))
         keep = bound < _threshold(task, upper)
         lo, hi, bound, weights = lo[keep], hi[keep], bound[keep], weights[keep]
         live = open_floor < _threshold(task, upper)
         open_lo, open_hi, open_floor = open_lo[live], open_hi[live], open_floor[live]
         if len(lo) and (boxes >= task.max_boxes or (task.deadline is not None and time.time() > task.deadline)):
             floor = min(float(bound.min()), float(open_floor.min(initial=math.inf)))
-            return TaskResult(max(0.0, min(_threshold(task, upper), floor)), upper, best, boxes, False)
+            return TaskResult(max(0.0, min(_threshold(task, upper), floor)), upper, best, boxes, False,
+                              winner.orientations)
         lo, hi = _split(lo, hi, weights)
         lo, hi = np.concatenate([open_lo, lo]), np.concatenate([open_hi, hi])
         floor = np.concatenate([open_floor, bound, bound])
-    return TaskResult(max(0.0, _threshold(task, upper)), upper, best, boxes, True)
+    return TaskResult(max(0.0, _threshold(task, upper)), upper, best, boxes, True, winner.orientations)
 
 
-def _seeded(task: Task) -> tuple[float, np.ndarray | None]:
+Attained = tuple[float, "np.ndarray | None", Task]
+"""The best error met, its parameters and the task (orientations) that evaluates them."""
+
+
+def tip_variants(task: Task) -> list[Task]:
+    """The tasks whose linkages a box of ``task`` holds: itself, and for a coupler task (whose
+    bound holds for both of the tip's orientations, :func:`orientation_choices`) the task with
+    the tip flipped. Upper bounds evaluate every variant, so the best linkage met is the best of
+    either orientation."""
+    c = _coupler(task)
+    if c is None:
+        return [task]
+    k = Layout(task.topology).movable.index(c.tip)
+    flipped = tuple(-o if i == k else o for i, o in enumerate(task.orientations))
+    return [task, replace(task, orientations=flipped)]
+
+
+def _seeded(variants: list[Task]) -> Attained:
     """The best of :data:`STARTS` polished random linkages of the class in the task's box
-    (drawn with the task's ``seed``): an early cutoff."""
+    (drawn with the task's ``seed``), in each of its ``variants``: an early cutoff."""
+    task = variants[0]
     rng = np.random.default_rng(task.seed)
     x = task.lo + rng.random((STARTS * 1000, len(task.lo))) * (task.hi - task.lo)
-    values = evaluate(task, x)
-    upper, best = math.inf, None
-    for k in np.argsort(values)[:STARTS]:
-        if np.isfinite(values[k]):
-            polished, point = _polish(task, x[k])
-            upper, best = min((upper, best), (polished, point), key=lambda pair: pair[0])
-    return upper, best
+    met: Attained = (math.inf, None, task)
+    for variant in variants:
+        values = evaluate(variant, x)
+        for k in np.argsort(values)[:STARTS]:
+            if np.isfinite(values[k]):
+                met = min(met, (*_polish(variant, x[k]), variant), key=lambda found: found[0])
+    return met
 
 
 def _next_batch(floor: np.ndarray) -> np.ndarray:
@@ -373,17 +408,28 @@ def _next_batch(floor: np.ndarray) -> np.ndarray:
     return np.sort(np.argpartition(floor, size)[:size])
 
 
-def _attained(task: Task, centres: np.ndarray, upper: float, best: np.ndarray | None) -> tuple[float, np.ndarray | None]:
-    """The best error met so far, after the exact errors of ``centres`` and a polish of the
-    best of them when it beats the best (a polish costs tens of milliseconds)."""
-    values = evaluate(task, centres)
-    k = int(np.argmin(values))
-    if values[k] < upper:
-        upper, best = float(values[k]), centres[k]
-        polished, x = _polish(task, centres[k])
-        if polished < upper:
-            upper, best = polished, x
-    return upper, best
+def _attained(variants: list[Task], centres: np.ndarray, met: Attained) -> Attained:
+    """The best error met so far, after the exact errors of ``centres`` in every variant
+    (:func:`tip_variants`) and a polish of the best of them when it beats the best (a polish
+    costs tens of milliseconds)."""
+    values = np.stack([evaluate(variant, centres) for variant in variants])
+    v, k = np.unravel_index(int(np.argmin(values)), values.shape)
+    if values[v, k] < met[0]:
+        met = (float(values[v, k]), centres[k], variants[v])
+        polished, x = _polish(variants[v], centres[k])
+        if polished < met[0]:
+            met = (polished, x, variants[v])
+    return met
+
+
+def _promising(variants: list[Task], x: np.ndarray, met: Attained) -> Attained:
+    """The best error met after a polish from ``x`` (the centre of a batch's box of smallest
+    bound) in every variant: a box's centre need not be in the class (a coupler box's tip or
+    end effector may leave the class's box) while the box holds good linkages."""
+    for variant in variants:
+        polished, point = _polish(variant, x)
+        met = min(met, (polished, point, variant), key=lambda found: found[0])
+    return met
 
 
 def _coupler(task: Task) -> Coupler | None:
