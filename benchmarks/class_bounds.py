@@ -16,6 +16,11 @@ budget of boxes (``results/class_bounds/cell.{md,json}``).
 ``--tasks`` runs each subtree of that four-bar (MICP angles, cutoff ``w``) alone to a budget of
 boxes: which complete, in how many boxes and seconds (``results/class_bounds/tasks.{md,json}``).
 
+``--speedup`` runs one bound computation (the four-bar of ``compact_five_node``, T = 10, MICP
+angles, cutoff ``w``, a budget of BOXES per subtree, so the work is fixed) on a local Dask cluster of
+1 worker and of 2: both wall times, the boxes, and whether the two results agree
+(``results/class_bounds/speedup.{md,json}``).
+
 Each row gives the boxes bounded per second (of the whole run, workers together). ``--workers
 N`` runs the subtrees on a local Dask cluster of N workers (``full_seconds<S>_workers<N>``).
 
@@ -24,6 +29,7 @@ Usage::
     python benchmarks/class_bounds.py [SECONDS per run, default 120] [--workers N]
     python benchmarks/class_bounds.py --cell [BOXES per run, default 30000]
     python benchmarks/class_bounds.py --tasks [BOXES per subtree, default 200000]
+    python benchmarks/class_bounds.py --speedup [BOXES per subtree, default 1000000]
 """
 
 from __future__ import annotations
@@ -86,16 +92,48 @@ def cell(argv: list[str]) -> None:
                   {"machine": info, "centre_sum_sq": fit, "rows": rows})
 
 
+def _five_node_four_bar() -> tuple[np.ndarray, dict]:
+    """The target of ``compact_five_node`` (T = 10, user units) and the class keywords of its
+    four-bar in the MICP's class at K = 5."""
+    five = simulate(compact_five_node(), 10).end_effector_path
+    options = size_micp_options(normalize(five)[1], compact_five_node(), max_nodes=5)
+    return five, dict(box=options.box, min_length=options.min_length, min_sin=math.sin(2 * math.pi / options.sectors))
+
+
+def speedup(argv: list[str]) -> None:
+    """The module docstring's ``--speedup``: 1 worker against 2 on the same bound."""
+    per_task = int(argv[0]) if argv else 1_000_000
+    target, keywords = _five_node_four_bar()
+    topology = enumerate_topologies(4)[0]
+    subtrees = len(class_tasks(normalize(target)[0], topology, rel_tol=1.0, abs_tol=1e-12, max_boxes=1,
+                               deadline=None, **keywords))
+    info, rows, records = machine(), [], []
+    for workers in (1, 2):
+        with Runner(workers=workers) as runner:
+            started = time.time()
+            result = class_bound(target, topology, cutoff=1e-4, max_boxes=per_task * subtrees, runner=runner, **keywords)
+            wall = time.time() - started
+        records.append({k: v for k, v in result.to_dict().items() if k != "seconds"})
+        rows.append({"workers": workers, "wall_s": wall, "boxes": result.boxes, "lower_bound": result.lower_bound,
+                     "best_sum_sq": result.best_sum_sq, "complete": result.complete})
+        print(json.dumps(rows[-1]), flush=True)
+    info = finish_machine(info)
+    agree, ratio = records[0] == records[1], rows[0]["wall_s"] / rows[1]["wall_s"]
+    lines = [f"# Class bound on 1 and 2 workers: the four-bar of compact_five_node, cutoff 1e-4, {per_task} boxes "
+             "per subtree", "", machine_line(info), "", f"Command: `{command('class_bounds.py', ['--speedup', *argv])}`",
+             "", *table(list(rows[0]), [list(r.values()) for r in rows]), "",
+             f"Speed-up (1-worker wall / 2-worker wall): {ratio:.2f}; the two results agree: {'yes' if agree else 'NO'}."]
+    write_results("class_bounds", "speedup" + option_suffix(boxes=(per_task, 1_000_000)), lines,
+                  {"machine": info, "rows": rows, "speedup": ratio, "agree": agree, "records": records})
+
+
 def tasks(argv: list[str]) -> None:
     """Every subtree of the four-bar of ``compact_five_node`` (T = 10, MICP angles, cutoff 1e-4)
     run alone to a budget of boxes: which complete, in how many boxes and seconds."""
     boxes = int(argv[0]) if argv else 200_000
-    five = simulate(compact_five_node(), 10).end_effector_path
-    q, norm = normalize(five)
-    options = size_micp_options(norm, compact_five_node(), max_nodes=5)
-    subtrees = class_tasks(q, enumerate_topologies(4)[0], box=options.box, min_length=options.min_length,
-                           min_sin=math.sin(2 * math.pi / options.sectors), rel_tol=1.0, abs_tol=1e-12,
-                           max_boxes=boxes, deadline=None)
+    five, keywords = _five_node_four_bar()
+    subtrees = class_tasks(normalize(five)[0], enumerate_topologies(4)[0], rel_tol=1.0, abs_tol=1e-12,
+                           max_boxes=boxes, deadline=None, **keywords)
     info, rows = machine(), []
     for k, task in enumerate(subtrees):
         started = time.time()
@@ -126,6 +164,8 @@ def main(argv: list[str]) -> None:
         return cell(argv[1:])
     if argv[:1] == ["--tasks"]:
         return tasks(argv[1:])
+    if argv[:1] == ["--speedup"]:
+        return speedup(argv[1:])
     rest, workers = _workers(argv)
     limit = float(rest[0]) if rest else 120.0
     runner = Runner(workers=workers) if workers > 1 else None
