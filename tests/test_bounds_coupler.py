@@ -5,6 +5,7 @@ box, and the search's tasks over it."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ import pytest
 from linkage_micp.bounds import class_tasks
 from linkage_micp.bounds.coupler import Coupler, coupler_of
 from linkage_micp.bounds.search import (Layout, Task, _centres, _positions, _w_space, coupler_box_bounds, evaluate,
-                                        orientation_choices)
+                                        orientation_choices, run_task, tip_variants)
 from linkage_micp.enumeration import enumerate_topologies
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import compact_five_node, compact_four_bar
@@ -114,3 +115,27 @@ def test_class_tasks_fix_only_the_end_effector_orientation_of_a_coupler():
     tasks = class_tasks(q, FOUR_BAR, box=1.5, min_length=0.1, min_sin=MIN_SIN, rel_tol=1.0, abs_tol=1e-12,
                         max_boxes=10, deadline=None, cells=2)
     assert len(tasks) == 2 * 2 * 2 and {t.orientations[0] for t in tasks} == {1} and all(t.coupler for t in tasks)
+
+
+def test_a_coupler_task_meets_a_four_bar_whose_tip_takes_the_other_orientation():
+    """The subtrees fix the tip's orientation to +1 (its bound holds for both), so the
+    linkages they meet must try both: a target traced with the tip at -1 is met exactly, and
+    the result names the orientations its best parameters are evaluated with."""
+    original = compact_four_bar()
+    linkage = replace(original, nodes=tuple(replace(n, orientation=-1) if n.id == "c" else n for n in original.nodes))
+    points = simulate(linkage, 10).end_effector_path
+    q, norm = normalize(points)
+    unit = norm.linkage_to_unit(linkage)
+    x = np.array([*unit.motor.center, unit.motor.radius, unit.motor.phase % (2 * math.pi),
+                  *unit.nodes[1].position, *unit.nodes[2].lengths, *unit.nodes[3].lengths])
+    lo, hi = Layout(FOUR_BAR).initial_box(2.0, 0.1)         # its fixed node is 1.6 from the centre
+    half = 0.01 * (hi - lo)
+    lo[:6], hi[:6] = x[:6] - half[:6], x[:6] + half[:6]        # a cell of crank and fixed node; the rods free
+    task = _task(q, np.random.default_rng(0), direction=unit.motor.direction, orientations=(1, unit.nodes[3].orientation),
+                 lo=lo, hi=hi, box=2.0, max_boxes=20_000)
+    assert evaluate(task, x[None])[0] > 1.0           # the task's own orientations miss the target ...
+    result = run_task(task)
+    assert result.orientations == (-1, unit.nodes[3].orientation) and result.upper < 1e-10   # ... its tip variant meets it
+    assert result.upper == pytest.approx(float(evaluate(replace(task, orientations=result.orientations),
+                                                        result.best[None])[0]), abs=1e-15)
+    assert tip_variants(task)[1].orientations == result.orientations and len(tip_variants(replace(task, coupler=False))) == 1
