@@ -21,6 +21,12 @@ angles, cutoff ``w``, a budget of BOXES per subtree, so the work is fixed) on a 
 1 worker and of 2: both wall times, the boxes, and whether the two results agree
 (``results/class_bounds/speedup.{md,json}``).
 
+``--shape NAME`` asks the factor-2 question on a gallery shape: the incumbent engine's best
+four-node linkage (30 s, 5 degree angles) gives the samples' sum of squares ``best``, and the
+4-node class bound (5 degree angles) runs on 2 workers with ``rel_tol = 3`` and ``cutoff = best /
+4``: complete means no linkage of at most 4 nodes comes within a factor 2 (rms_rel) of ``best``
+(``results/class_bounds/shape_<NAME>_seconds<S>.{md,json}``).
+
 Each row gives the boxes bounded per second (of the whole run, workers together). ``--workers
 N`` runs the subtrees on a local Dask cluster of N workers (``full_seconds<S>_workers<N>``).
 
@@ -30,6 +36,7 @@ Usage::
     python benchmarks/class_bounds.py --cell [BOXES per run, default 30000]
     python benchmarks/class_bounds.py --tasks [BOXES per subtree, default 200000]
     python benchmarks/class_bounds.py --speedup [BOXES per subtree, default 1000000]
+    python benchmarks/class_bounds.py --shape NAME [SECONDS, default 600]
 """
 
 from __future__ import annotations
@@ -47,7 +54,8 @@ from _common import TARGETS, command, finish_machine, machine, machine_line, opt
 from linkage_micp.bounds import class_bound, class_tasks
 from linkage_micp.bounds.search import Layout, Task, _polish, evaluate, run_task
 from linkage_micp.enumeration import enumerate_topologies
-from linkage_micp.kinematics import simulate
+from linkage_micp.incumbent import find_incumbents
+from linkage_micp.kinematics import simulate, trajectory_error
 from linkage_micp.references import compact_five_node
 from linkage_micp.runner import Runner
 from linkage_micp.synthesis import size_micp_options
@@ -127,6 +135,28 @@ def speedup(argv: list[str]) -> None:
                   {"machine": info, "rows": rows, "speedup": ratio, "agree": agree, "records": records})
 
 
+def shape(argv: list[str]) -> None:
+    """The module docstring's ``--shape``."""
+    name, limit = argv[0], float(argv[1]) if len(argv) > 1 else 600.0
+    target = load_target(TARGETS / f"{name}.csv")
+    q = normalize(target)[0]
+    min_sin = math.sin(math.radians(5))
+    info = machine()
+    found = find_incumbents(q, 4, time_budget=30.0, required_sin=min_sin)
+    best = min(trajectory_error(c.linkage, q, dense=len(q)).sum_sq for c in found if c.assembles)
+    with Runner(workers=2) as runner:
+        result = class_bound(target, 4, min_sin=min_sin, rel_tol=3.0, cutoff=best / 4, time_limit=limit, runner=runner)
+    record = result.to_dict()
+    row = {"target": name, "incumbent_sum_sq": best, "cutoff": best / 4, **{k: record[k] for k in COLUMNS}}
+    print(json.dumps(row), flush=True)
+    info = finish_machine(info)
+    lines = [f"# The 4-node class of {name} at a factor 2 of the incumbent (rel_tol 3, cutoff best/4, {limit:g} s, "
+             "2 workers)", "", machine_line(info), "", f"Command: `{command('class_bounds.py', ['--shape', *argv])}`", "",
+             *table(list(row), [list(row.values())])]
+    write_results("class_bounds", f"shape_{name}" + option_suffix(seconds=(limit, 600.0)), lines,
+                  {"machine": info, "row": row, "record": record})
+
+
 def tasks(argv: list[str]) -> None:
     """Every subtree of the four-bar of ``compact_five_node`` (T = 10, MICP angles, cutoff 1e-4)
     run alone to a budget of boxes: which complete, in how many boxes and seconds."""
@@ -166,6 +196,8 @@ def main(argv: list[str]) -> None:
         return tasks(argv[1:])
     if argv[:1] == ["--speedup"]:
         return speedup(argv[1:])
+    if argv[:1] == ["--shape"]:
+        return shape(argv[1:])
     rest, workers = _workers(argv)
     limit = float(rest[0]) if rest else 120.0
     runner = Runner(workers=workers) if workers > 1 else None
