@@ -39,7 +39,7 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
                              "0: an exact answer ends the run at once)")
     parser.add_argument("--class-boxes", type=integer(0), metavar="N",
                         help="work budget of the class bounds of the 3- and 4-node linkages, in boxes "
-                             "(default 200000; 0: none)")
+                             "(default 50000; 0: none)")
     parser.add_argument("--fix-center", type=_point, metavar="X,Y", help="pin the crank centre (user units)")
     parser.add_argument("--fix-pivot", type=_point, action="append", default=[], metavar="X,Y",
                         help="a fixed pivot at this point (user units; repeatable)")

@@ -192,7 +192,7 @@ class SynthesisOptions:
                                "arc-length resample count, >= 4)", report=False)
     exact_rms_rel: float | None = knob(None, _maybe(lambda v: _number(v) and 0 <= v < 1), "None or a number in [0, 1)")
     proof_time: float = knob(30.0, lambda v: _number(v) and v >= 0, "a finite number >= 0 (seconds)", report=False)
-    class_boxes: int = knob(200_000, lambda v: _integer(v) and v >= 0, "an integer >= 0 (boxes; 0: none)",
+    class_boxes: int = knob(50_000, lambda v: _integer(v) and v >= 0, "an integer >= 0 (boxes; 0: none)",
                             report=False)
     timing: str = knob("timed", lambda v: v in TIMINGS, f"one of {TIMINGS} ('free': ordered rows, docs/timing.md)",
                        report="free", micp=True)
