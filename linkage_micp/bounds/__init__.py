@@ -44,8 +44,8 @@ from ..topology import Topology, validate_topology
 from .record import ClassBound, ClassStatement, TopologyBound, rms_rel
 from .search import Layout, Task, TaskResult, orientation_choices, run_task
 
-__all__ = ["class_bound", "class_tasks", "ClassBound", "ClassStatement", "TopologyBound", "rms_rel",
-           "REL_TOL", "CELLS", "WAVE"]
+__all__ = ["class_bound", "class_tasks", "hangs_from_fixed", "ClassBound", "ClassStatement", "TopologyBound",
+           "rms_rel", "REL_TOL", "CELLS", "WAVE"]
 
 REL_TOL = 1.0
 """Default relative precision: a box is pruned once its bound reaches half the best error met,
@@ -79,7 +79,9 @@ def _check(box: float, min_length: float, min_sin: float, rel_tol: float) -> Non
                            f"rel_tol={rel_tol!r}")
 
 
-def _hangs_from_fixed(t: Topology) -> bool:
+def hangs_from_fixed(t: Topology) -> bool:
+    """``t``'s end effector hangs from a fixed node, so it moves on a circle: the circle bound
+    holds for it, whatever the timing."""
     return any(t.kinds[p] == FIXED for p in t.parents[t.end_effector])
 
 
@@ -133,8 +135,8 @@ def class_bound(target: ArrayLike, topology_or_max_nodes: Topology | Sequence[To
     max_nodes, topologies = _topologies(topology_or_max_nodes)
     _check(box, min_length, min_sin, rel_tol)
     deadline = None if time_limit is None else started + time_limit
-    circle = [t for t in topologies if _hangs_from_fixed(t)]
-    searched = [t for t in topologies if not _hangs_from_fixed(t)]
+    circle = [t for t in topologies if hangs_from_fixed(t)]
+    searched = [t for t in topologies if not hangs_from_fixed(t)]
     rows: dict[Topology, TopologyBound] = {}
     limit = math.inf if cutoff is None else float(cutoff)
     circle_boxes = 0

@@ -83,7 +83,7 @@ def _bound(args: argparse.Namespace) -> int:
     options = dict(box=args.box, min_length=args.min_rod, min_sin=math.sin(math.radians(args.min_angle)),
                    time_limit=args.time_limit, max_boxes=args.max_boxes)
     with runner_of(args) as runner:
-        result = class_bound(target, args.max_nodes, runner=runner if runner.parallel else None, **options)
+        result = class_bound(target, args.max_nodes, runner=runner, **options)
     path = result.save(args.out)
     print(f"class of <= {args.max_nodes} nodes: lower bound rms_rel {result.lower_bound_rms_rel:.4g}, best met "
           f"{result.best_rms_rel:.4g}, {'complete' if result.complete else 'stopped early'}, {result.boxes} boxes, "

@@ -24,7 +24,6 @@ from __future__ import annotations
 import math
 
 from ..enumeration import enumerate_topologies
-from ..linkage import FIXED
 from .micp_stage import sized_options
 from .run import Run
 
@@ -52,12 +51,10 @@ def class_sizes(run: Run) -> list[int]:
     slack = run.settings.options.tolerance * max(1.0, abs(best.objective))
     sizes = [n for n in range(3, top + 1) if best.objective - weight * n > slack]
     if run.free:
-        sizes = [n for n in sizes if all(_on_circle(t) for t in enumerate_topologies(n))]
+        from ..bounds import hangs_from_fixed
+
+        sizes = [n for n in sizes if all(hangs_from_fixed(t) for t in enumerate_topologies(n))]
     return sizes
-
-
-def _on_circle(topology) -> bool:
-    return any(topology.kinds[p] == FIXED for p in topology.parents[topology.end_effector])
 
 
 def _seconds(run: Run) -> float:
@@ -84,7 +81,7 @@ def class_bounds(run: Run) -> None:
         part = class_bound(run.target, enumerate_topologies(n), box=options.box, min_length=options.min_length,
                            min_sin=math.sin(2 * math.pi / options.sectors), cutoff=cutoff,
                            time_limit=max(0.0, stop - run.elapsed()), max_boxes=boxes,
-                           runner=run.runner if run.runner is not None and run.runner.parallel else None)
+                           runner=run.runner)
         parts.append(part)
         run.note("class bound", f"every {n}-node linkage of the class: sum_sq >= {part.lower_bound:.6g} "
                                 f"(rms_rel {part.lower_bound_rms_rel:.4g}), {part.boxes} boxes, {part.seconds:.1f} s, "
