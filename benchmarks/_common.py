@@ -26,7 +26,7 @@ import os
 import platform
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -279,11 +279,25 @@ def run_tasks(args: argparse.Namespace, fn: Callable[..., Any], tasks: Mapping[A
     """``fn(*task)`` for every task (independent runs, each seeded by its arguments) through the
     runner of ``--workers``/``--scheduler``; the results in the order of ``tasks``. One progress
     line per finished run on stdout: runs done, its key and ``describe(result)``."""
+    return list(iter_tasks(args, fn, tasks, describe))
+
+
+def iter_tasks(args: argparse.Namespace, fn: Callable[..., Any], tasks: Mapping[Any, Sequence[Any]],
+               describe: Callable[[Any], str] = str) -> Iterator[Any]:
+    """:func:`run_tasks` one result at a time, in the order of ``tasks``, each as soon as it and
+    every earlier one are done (for scripts that save what they measured after every run)."""
     with runner_of(args) as runner:
         print(f"{len(tasks)} runs: {runner.describe()}", flush=True)
         with TaskProgress(len(tasks), label="runs", describe=describe, stream=sys.stdout) as progress:
-            done = runner.map_ordered(functools.partial(_apply, fn), tasks, progress)
-    return [result for _, result in done]
+            for _, result in runner.map_in_order(functools.partial(_apply, fn), tasks, progress):
+                yield result
+
+
+def serial_only(parser: argparse.ArgumentParser, args: argparse.Namespace, why: str) -> None:
+    """Stop with a one-line usage error when ``--workers`` is not 1 or ``--scheduler`` is given,
+    for a script that must run serially; ``why`` says why (e.g. it times its own measurements)."""
+    if args.scheduler or args.workers != 1:
+        parser.error(f"this script runs serially: {why}; run it without --workers/--scheduler")
 
 
 def _apply(fn: Callable[..., Any], task: Sequence[Any]) -> Any:

@@ -29,6 +29,11 @@ Usage::
     python benchmarks/constraints_gallery.py --quick           # four_bar, 60 s per case (~3 min)
     python benchmarks/constraints_gallery.py                   # four_bar, ellipse, teardrop (~10 min)
     python benchmarks/constraints_gallery.py --quick --render  # redraw figure and table from the JSON
+    python benchmarks/constraints_gallery.py --workers 2       # two cases at a time
+
+``--workers N`` / ``--scheduler ADDR`` run every target's unconstrained case, then every
+constrained case, as independent tasks (``_common.run_tasks``); each synthesis's ``--time`` is
+its own wall clock, so beside another run it gets half the machine.
 
 Writes ``benchmarks/results/constraints_gallery/<variant>.{md,json,png}`` and every answer as a
 ``linkage-micp/1`` JSON under ``benchmarks/results/constraints_gallery/linkages/<variant>/``
@@ -50,9 +55,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from _common import (BENCH, GalleryTarget, command, figure_path, finish_machine, fmt, gallery,  # noqa: E402
-                     linkage_dir, machine, machine_line, relative, result_paths, table, timed, variant,
-                     write_results)
+from _common import (BENCH, GalleryTarget, add_runner_arguments, command, figure_path, finish_machine,  # noqa: E402
+                     fmt, gallery, linkage_dir, machine, machine_line, relative, result_paths, run_tasks, table, timed,
+                     variant, write_results)
 from linkage_micp.constraints import BoundedRegion, DesignConstraint, FixedCentre, ForbiddenRegion  # noqa: E402
 from linkage_micp.kinematics import DENSE_STEPS, simulate  # noqa: E402
 from linkage_micp.linkage import Linkage  # noqa: E402
@@ -185,26 +190,31 @@ def run_case(g: GalleryTarget, case: str, spec: dict[str, Any] | None, args: arg
     return row
 
 
-def run_target(g: GalleryTarget, args: argparse.Namespace, name: str) -> list[dict[str, Any]]:
-    """Every case of one target: the unconstrained run first (the forbidden square is put where
-    its crank centre is), then each constrained run with the unconstrained answer checked
-    against its constraint too."""
-    rows = [run_case(g, "none", None, args, name)]
-    progress(rows[-1])
-    base = None if rows[0]["linkage"] is None else Linkage.load(BENCH / rows[0]["linkage"])
-    side = side_of(g)
-    for case, spec in case_specs(g, base).items():
-        rows.append(run_case(g, case, spec, args, name))
-        rows[-1]["unconstrained_check"] = None if base is None else constraint_check(base, spec, side)
-        progress(rows[-1])
-    return rows
+def constrained_case(g: GalleryTarget, case: str, spec: dict[str, Any], base: Linkage | None,
+                     args: argparse.Namespace, name: str) -> dict[str, Any]:
+    """One constrained case of one target (:func:`run_case`), with ``base``, the unconstrained
+    answer, checked against its constraint too."""
+    row = run_case(g, case, spec, args, name)
+    row["unconstrained_check"] = None if base is None else constraint_check(base, spec, side_of(g))
+    return row
 
 
-def progress(r: dict[str, Any]) -> None:
-    """One line per finished case."""
-    print(f"{r['target']:<10} {r['case']:<17} ok {r['ok']!s:<5} nodes {fmt(r['nodes']):>2} rms_rel "
-          f"{fmt(r['rms_rel']):>9} check {check_cell(r['check'])} {r['wall']:5.1f} s load {r['load_at_start']}",
-          flush=True)
+def run_targets(targets: list[GalleryTarget], args: argparse.Namespace, name: str) -> list[dict[str, Any]]:
+    """Every case of every target, target by target: the unconstrained runs first (as tasks; the
+    forbidden square is put where each one's crank centre is), then every constrained run (as
+    tasks) with its target's unconstrained answer checked against its constraint too."""
+    plain = run_tasks(args, run_case, {g.name: (g, "none", None, args, name) for g in targets}, describe=progress)
+    bases = {r["target"]: None if r["linkage"] is None else Linkage.load(BENCH / r["linkage"]) for r in plain}
+    tasks = {f"{g.name} {case}": (g, case, spec, bases[g.name], args, name)
+             for g in targets for case, spec in case_specs(g, bases[g.name]).items()}
+    constrained = run_tasks(args, constrained_case, tasks, describe=progress)
+    return [row for r in plain for row in (r, *(c for c in constrained if c["target"] == r["target"]))]
+
+
+def progress(r: dict[str, Any]) -> str:
+    """One finished case on one line."""
+    return (f"ok {r['ok']!s:<5} nodes {fmt(r['nodes']):>2} rms_rel {fmt(r['rms_rel']):>9} "
+            f"check {check_cell(r['check'])} {r['wall']:5.1f} s load {r['load_at_start']}")
 
 
 # -- the figure -------------------------------------------------------------------------------
@@ -337,6 +347,7 @@ def main() -> None:
     ap.add_argument("--targets", nargs="+", help=f"gallery names (default {' '.join(FULL)})")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--render", action="store_true", help="no runs: redraw figure and table from the JSON")
+    add_runner_arguments(ap, default=1)   # serial unless asked
     args = ap.parse_args()
     name = variant(args.quick, args.time, 60.0, args.targets)
     raw = result_paths(STEM, name)[1]
@@ -349,7 +360,7 @@ def main() -> None:
     for stale in linkage_dir(STEM, name).glob("*.json"):  # a case may now return nothing
         stale.unlink()
     info = machine()
-    rows = [r for g in gallery(args.targets or (QUICK if args.quick else FULL)) for r in run_target(g, args, name)]
+    rows = run_targets(gallery(args.targets or (QUICK if args.quick else FULL)), args, name)
     data = {"machine": finish_machine(info), "command": command("constraints_gallery.py", sys.argv[1:]),
             "variant": name, "time": args.time, "seed": args.seed, "rows": rows}
     write_results(STEM, name, markdown(data), data)

@@ -12,10 +12,13 @@ Usage::
 
     python benchmarks/convergence.py --quick      # 3 targets, 30 s each
     python benchmarks/convergence.py              # 3 targets, 600 s each
+    python benchmarks/convergence.py --workers 2  # the 3 runs two at a time
 
 Writes ``benchmarks/results/convergence/<variant>.{png,json,md}`` (variants as in
 ``compare_methods.py``). The MICP's incumbent is drawn with its *relaxed* objective (the MICP's own
 terms, piecewise-linear rod lengths), which can lie below the verified answer's exact objective.
+``--workers N`` / ``--scheduler ADDR`` run the targets as independent tasks (``_common.run_tasks``);
+each run's clock is its own, but runs beside each other share the cores, so their curves stretch.
 """
 
 from __future__ import annotations
@@ -29,8 +32,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from _common import (command, figure_path, finish_machine, fmt, gallery, machine, machine_line,  # noqa: E402
-                     micp_rounds, score, table, timed, variant, write_results)
+from _common import (add_runner_arguments, command, figure_path, finish_machine, fmt, gallery,  # noqa: E402
+                     machine, machine_line, micp_rounds, run_tasks, score, table, timed, variant, write_results)
 from linkage_micp.synthesis import synthesize  # noqa: E402
 
 RUNS = ("four_bar", "random5_1", "teardrop")
@@ -50,6 +53,11 @@ def run(name: str, points, K: int, S: int, budget: float, incumbent_time: float,
             "best_objective": None if r.best is None else r.best.objective, "bound": r.bound,
             "gap": r.gap if math.isfinite(r.gap) else None, "stage_times": r.stage_times, "rounds": rounds,
             "candidates": [c.to_dict() for c in r.candidates]}
+
+
+def progress_line(row: dict) -> str:
+    """One finished run on one line."""
+    return f"rounds {len(row['rounds'])} bound {fmt(row['bound'])} gap {fmt(row['gap'])} {row['wall']:.1f} s"
 
 
 def draw(rows: list[dict], path, title: str) -> None:
@@ -102,18 +110,16 @@ def main() -> None:
     ap.add_argument("--incumbent-time", type=float, default=5.0)
     ap.add_argument("--targets", nargs=3, default=list(RUNS))
     ap.add_argument("--seed", type=int, default=0)
+    add_runner_arguments(ap, default=1)   # serial unless asked
     args = ap.parse_args()
     default_time = 30.0 if args.quick else 600.0
     args.time = args.time or default_time
     args.command = command("convergence.py", sys.argv[1:])
     name = variant(args.quick, args.time, default_time, None if args.targets == list(RUNS) else args.targets)
     info = machine()
-    rows = []
-    for g in gallery(args.targets):
-        row = run(g.name, g.points, g.K, g.S, args.time, args.incumbent_time, args.seed)
-        print(f"{g.name:<18} rounds {len(row['rounds'])} bound {fmt(row['bound'])} gap {fmt(row['gap'])} "
-              f"{row['wall']:.1f} s", flush=True)
-        rows.append(row)
+    tasks = {g.name: (g.name, g.points, g.K, g.S, args.time, args.incumbent_time, args.seed)
+             for g in gallery(args.targets)}
+    rows = run_tasks(args, run, tasks, describe=progress_line)
     info = finish_machine(info)
     png = figure_path("convergence", name)
     draw(rows, png, f"MICP convergence, HiGHS, {args.time:g} s per run "

@@ -24,19 +24,25 @@ box ``[-B, B]^2``, rods and ``|u|`` at least ``Lmin``):
 
 Usage::
 
-    python benchmarks/fourbar_certificate.py        # about 14 minutes on 2 cores
+    python benchmarks/fourbar_certificate.py              # about 14 minutes on 2 cores
+    python benchmarks/fourbar_certificate.py --workers 2  # the runs two at a time
+
+``--workers N`` / ``--scheduler ADDR`` run the rows of :data:`RUNS` as independent tasks
+(``_common.run_tasks``); each search's time limit is its own clock, so a run cut off by ``time``
+may bound fewer boxes beside another run than alone.
 
 Writes ``benchmarks/results/fourbar_certificate/full.{md,json}``.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 
 import numpy as np
 
-from _common import command, finish_machine, machine, machine_line, table, write_results
+from _common import add_runner_arguments, command, finish_machine, machine, machine_line, run_tasks, table, write_results
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import compact_five_node, compact_four_bar
 from linkage_micp.target import normalize
@@ -301,16 +307,26 @@ the control."""
 TARGETS = {"five_node": compact_five_node, "four_bar": compact_four_bar}
 
 
+def run(name: str, delta: float, limit: float) -> dict:
+    """One row of :data:`RUNS`: the certificate search on target ``name`` at T = 10."""
+    q = normalize(simulate(TARGETS[name](), 10).end_effector_path)[0]
+    result = certify_no_fourbar(q, delta, time_limit=limit)
+    return {"target": name, "T": 10, "delta": delta, "time_limit": limit,
+            **{k: result[k] for k in ("certified", "reason", "boxes", "seconds")}, "phases": result["info"]}
+
+
+def progress_line(row: dict) -> str:
+    """One finished run on one line."""
+    return f"delta {row['delta']:g}: certified {row['certified']} ({row['reason']}), {row['boxes']} boxes, {row['seconds']:.0f} s"
+
+
 def main(argv: list[str]) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_runner_arguments(parser, default=1)   # serial unless asked
+    args = parser.parse_args(argv)
     info = machine()
-    rows = []
-    for name, delta, limit in RUNS:
-        q = normalize(simulate(TARGETS[name](), 10).end_effector_path)[0]
-        result = certify_no_fourbar(q, delta, time_limit=limit)
-        rows.append({"target": name, "T": 10, "delta": delta, "time_limit": limit,
-                     **{k: result[k] for k in ("certified", "reason", "boxes", "seconds")},
-                     "phases": result["info"]})
-        print(rows[-1], flush=True)
+    tasks = {f"{name} delta {delta:g}": (name, delta, limit) for name, delta, limit in RUNS}
+    rows = run_tasks(args, run, tasks, describe=progress_line)
     info = finish_machine(info)
     columns = ("target", "T", "delta", "time_limit", "certified", "reason", "boxes", "seconds")
     markdown = ["# A direct proof that no four-bar fits the five-node target", "",

@@ -14,7 +14,9 @@ Usage::
     python benchmarks/gallery_grid.py --variant full_20s  # from compare_methods/full_20s.json
     python benchmarks/gallery_grid.py --method SA         # another method's answers
 
-Writes ``benchmarks/results/gallery_grid/<variant>[_<method>].png``.
+Writes ``benchmarks/results/gallery_grid/<variant>[_<method>].png``. ``--workers``/``--scheduler``
+are accepted as by every benchmark, but only ``--workers 1``: the script runs nothing, it draws
+one figure in this process.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from _common import BENCH, figure_path, fmt, gallery, result_paths  # noqa: E402
+from _common import BENCH, add_runner_arguments, figure_path, fmt, gallery, result_paths, serial_only  # noqa: E402
 from linkage_micp.linkage import Linkage  # noqa: E402
 from linkage_micp.plotting import draw_linkage  # noqa: E402
 
@@ -70,7 +72,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="read the quick comparison")
     ap.add_argument("--variant", help="the compare_methods variant to read (default quick or full)")
     ap.add_argument("--method", default="pipeline", help="pipeline, incumbent, SA or DE")
+    add_runner_arguments(ap, default=1)
     args = ap.parse_args()
+    serial_only(ap, args, "it runs no solver, it draws one figure from compare_methods' results")
     name = args.variant or ("quick" if args.quick else "full")
     _, raw = result_paths("compare_methods", name)
     if not raw.exists():

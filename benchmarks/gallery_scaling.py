@@ -31,11 +31,14 @@ Usage::
     python benchmarks/gallery_scaling.py --quick           # four_bar, 3 points per axis, 30 s limit
     python benchmarks/gallery_scaling.py                   # four_bar, ellipse, random5_1, 60 s limit
     python benchmarks/gallery_scaling.py --quick --render  # re-draw table and figure from the JSON
+    python benchmarks/gallery_scaling.py --quick --workers 2   # two at a time
 
 Writes ``benchmarks/results/gallery_scaling/<variant>.{md,json,png}`` (variants as in
 ``compare_methods.py``: ``quick``, or ``full`` without suffix, suffixed by ``--time`` and
 ``--targets`` when given). The JSON is rewritten after every run, so an interrupted run keeps
-what it measured.
+what it measured. ``--workers N`` / ``--scheduler ADDR`` run the incumbents, then the solves, as
+independent tasks (``_common.iter_tasks``); each solve times itself, so its time is then that of
+one worker beside the others (each solver on its default threads).
 """
 
 from __future__ import annotations
@@ -55,8 +58,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import make_gallery  # noqa: E402
-from _common import (TARGETS, GalleryTarget, command, figure_path, finish_machine, fmt, gallery,  # noqa: E402
-                     machine, machine_line, result_paths, score, table, variant, write_results)
+from _common import (TARGETS, GalleryTarget, add_runner_arguments, command, figure_path, finish_machine,  # noqa: E402
+                     fmt, gallery, iter_tasks, machine, machine_line, result_paths, run_tasks, score, table, variant,
+                     write_results)
 from linkage_micp import references  # noqa: E402
 from linkage_micp.errors import LinkageMicpError  # noqa: E402
 from linkage_micp.extract import extract_linkage, set_start  # noqa: E402
@@ -181,6 +185,16 @@ def measure(cell: Cell, points: np.ndarray, start: dict, time_limit: float) -> d
     exact = score(answer, points)
     row.update(rms_rel=exact["rms_rel"], valid=exact["valid"] if answer else None, nodes=exact["nodes"])
     return row
+
+
+def start_line(start: dict) -> str:
+    """One finished incumbent on one line."""
+    return f"incumbent rms_rel {fmt(start['rms_rel'])}, {start['nodes']} nodes, {start['wall_s']:.1f} s"
+
+
+def row_line(row: dict) -> str:
+    """One finished solve on one line: its row's :data:`COLUMNS`."""
+    return " ".join(f"{k}={fmt(row[k])}" for k in COLUMNS)
 
 
 def worse(row: dict) -> bool:
@@ -320,6 +334,7 @@ def main() -> None:
     ap.add_argument("--incumbent-time", type=float, default=20.0, help="seconds for each incumbent (default 20)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--render", action="store_true", help="no runs: re-draw table and figure from this variant's JSON")
+    add_runner_arguments(ap, default=1)   # serial unless asked
     args = ap.parse_args()
     default_time = 30.0 if args.quick else 60.0
     time_limit = args.time or default_time
@@ -337,15 +352,12 @@ def main() -> None:
             "targets": [g.name for g in targets], "base": BASE, "figure": figure_path(STEM, name).name,
             "rows": []}
     by_name = {g.name: g for g in targets}
-    starts: dict[tuple[str, int, int], dict] = {}
-    for cell in plan:
-        points = curve_at(by_name[cell.target], cell.T)
-        key = (cell.target, cell.K, cell.T)
-        if key not in starts:
-            starts[key] = incumbent(points, cell.K, args.incumbent_time, args.seed)
-        row = measure(cell, points, starts[key], time_limit)
+    points = {(c.target, c.K, c.T): curve_at(by_name[c.target], c.T) for c in plan}
+    incumbents = {key: (p, key[1], args.incumbent_time, args.seed) for key, p in points.items()}
+    starts = dict(zip(incumbents, run_tasks(args, incumbent, incumbents, describe=start_line)))
+    solves = {i: (c, points[c.target, c.K, c.T], starts[c.target, c.K, c.T], time_limit) for i, c in enumerate(plan)}
+    for row in iter_tasks(args, measure, solves, describe=row_line):
         data["rows"].append(row)
-        print(" ".join(f"{k}={fmt(row[k])}" for k in COLUMNS), flush=True)
         result_paths(STEM, name)[1].write_text(json.dumps(data, indent=1) + "\n")
     data["machine"] = finish_machine(data["machine"])
     write(name, data)

@@ -6,7 +6,10 @@ and a random 8-node linkage placed in millimetres) and curves no small linkage t
 time limit; the table gives the verified answer's exact rms_rel, its nodes, the MICP's status,
 bound and gap (SynthesisResult.bound: a bound of the relaxed class in the MICP's terms).
 
-    .venv/bin/python benchmarks/hard_targets.py [--time 60]
+    .venv/bin/python benchmarks/hard_targets.py [--time 60] [--workers 2]
+
+``--workers N`` / ``--scheduler ADDR`` run the targets as independent tasks (``_common.run_tasks``);
+each run's time limit is its own, so on a loaded machine a parallel run's answers can differ.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ import sys
 
 import numpy as np
 
-from _common import command, finish_machine, gallery, machine, machine_line, score, table, timed, variant, write_results
+from _common import (add_runner_arguments, command, finish_machine, fmt, gallery, machine, machine_line, run_tasks, score,
+                     table, timed, variant, write_results)
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import random_linkage
 from linkage_micp.synthesis import synthesize
@@ -32,22 +36,31 @@ def targets() -> list[tuple[str, int, np.ndarray]]:
     return out
 
 
+def run(name: str, k: int, points: np.ndarray, time_limit: float) -> dict:
+    """One ``synthesize`` run (seed 0) on one target: its exact verdict, bound and gap."""
+    result, wall = timed(synthesize, points, max_nodes=k, time_limit=time_limit, seed=0)
+    last = result.rounds[-1] if result.rounds else None
+    return {"target": name, "K": k, "T": len(points), "wall_s": wall, **score(result.linkage, points),
+            "status": last.status if last else "not run", "bound": result.bound, "gap": result.gap,
+            "rounds": [r.to_dict() for r in result.rounds], "bound_statement": result.bound_statement}
+
+
+def progress_line(run: dict) -> str:
+    """One finished run on one line."""
+    return (f"rms_rel {fmt(run['rms_rel'])} nodes {run['nodes']} {run['status']} bound {fmt(run['bound'])} "
+            f"gap {fmt(run['gap'])} {run['wall_s']:.1f} s")
+
+
 def main(argv: list[str]) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--time", type=float, default=60.0, help="time limit per target (s)")
+    add_runner_arguments(parser, default=1)   # serial unless asked
     args = parser.parse_args(argv)
     info = machine()
-    rows, data = [], []
-    for name, k, points in targets():
-        result, wall = timed(synthesize, points, max_nodes=k, time_limit=args.time, seed=0)
-        verdict = score(result.linkage, points)
-        last = result.rounds[-1] if result.rounds else None
-        rows.append([name, k, len(points), verdict["rms_rel"], verdict["nodes"], verdict["valid"],
-                     last.status if last else "not run", result.bound, result.gap, round(wall, 1)])
-        data.append({"target": name, "K": k, "T": len(points), "wall_s": wall, **verdict,
-                     "bound": result.bound, "gap": result.gap, "rounds": [r.to_dict() for r in result.rounds],
-                     "bound_statement": result.bound_statement})
-        print(rows[-1], flush=True)
+    tasks = {name: (name, k, points, args.time) for name, k, points in targets()}
+    data = run_tasks(args, run, tasks, describe=progress_line)
+    rows = [[d["target"], d["K"], d["T"], d["rms_rel"], d["nodes"], d["valid"], d["status"], d["bound"],
+             d["gap"], round(d["wall_s"], 1)] for d in data]
     info = finish_machine(info)
     markdown = [f"# The pipeline on large and inexact targets ({args.time:g} s each, HiGHS, seed 0)", "",
                 machine_line(info), "", f"Command: `{command('hard_targets.py', argv)}`", "",

@@ -9,9 +9,12 @@ mapped back to user units and re-simulated against the user-unit target. Usage::
 
     python benchmarks/incumbent_recovery.py --per-size 10 --sizes 4 5 6 --T 10 12 16 --time-budget 20
     python benchmarks/incumbent_recovery.py --refine      # with the pipeline's refine hook
+    python benchmarks/incumbent_recovery.py --workers 2   # the targets two at a time
 
 ``--refine`` passes ``functools.partial(linkage_micp.refine.refine, min_transmission_angle=11 deg)``
-as :func:`linkage_micp.synthesis.synthesize` does.
+as :func:`linkage_micp.synthesis.synthesize` does. ``--workers N`` / ``--scheduler ADDR`` run
+the targets as independent tasks (``_common.run_tasks``); each search's time budget is its own
+wall clock, so beside other runs it fits fewer starts (compare ``cpu (s)``).
 
 Prints a markdown table (one row per target, then a summary per size) and writes it, with the raw
 rows as JSON, to ``benchmarks/results/incumbent_recovery/full.{md,json}`` (options that differ from
@@ -29,7 +32,8 @@ import sys
 
 import numpy as np
 
-from _common import command, finish_machine, machine, machine_line, option_suffix, variant, write_results
+from _common import (add_runner_arguments, command, finish_machine, machine, machine_line, option_suffix, run_tasks, variant,
+                     write_results)
 
 from linkage_micp.incumbent import find_incumbents
 from linkage_micp.kinematics import simulate, trajectory_error
@@ -61,6 +65,11 @@ def run_one(samples: int, n_nodes: int, index: int, args: argparse.Namespace, re
         "assembles": check.assembles, "min |sin|": check.min_sin_angle, "refined": best.refined,
         "t best (s)": best.time, "wall (s)": wall, "cpu (s)": cpu, "topologies": len(candidates),
     }
+
+
+def progress_line(row: dict[str, object]) -> str:
+    """One finished target on one line."""
+    return f"rms_rel {row['rms_rel']:.2e} in {row['wall (s)']:.1f} s"
 
 
 def markdown(rows: list[dict[str, object]], args: argparse.Namespace) -> list[str]:
@@ -96,6 +105,7 @@ def main() -> None:
     parser.add_argument("--time-budget", type=float, default=20.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--refine", action="store_true", help="refine the best fits with Ipopt (Eq. NLP), as the pipeline does")
+    add_runner_arguments(parser, default=1)   # serial unless asked
     args = parser.parse_args()
     refine = None
     if args.refine:
@@ -103,14 +113,9 @@ def main() -> None:
 
         refine = functools.partial(exact_refine, min_transmission_angle=math.radians(11.0))
     info = machine()
-    rows = []
-    for samples in args.T:
-        for n_nodes in args.sizes:
-            for index in range(args.per_size):
-                row = run_one(samples, n_nodes, index, args, refine)
-                rows.append(row)
-                print(f"T={samples} K={n_nodes} #{index}: rms_rel {row['rms_rel']:.2e} in {row['wall (s)']:.1f} s",
-                      flush=True)
+    tasks = {f"T={samples} K={n_nodes} #{index}": (samples, n_nodes, index, args, refine)
+             for samples in args.T for n_nodes in args.sizes for index in range(args.per_size)}
+    rows = run_tasks(args, run_one, tasks, describe=progress_line)
     info = finish_machine(info)
     name = variant(False, args.time_budget, 20.0, None) + option_suffix(
         per_size=(args.per_size, 10), sizes=(args.sizes, [4, 5, 6]), T=(args.T, [10, 12, 16]), seed=(args.seed, 0),

@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/kinematics_speed.py [--repeat 50]
 
 Writes ``benchmarks/results/kinematics_speed/full.{md,json}`` (other ``--repeat``/``--angles``
-name their own variant).
+name their own variant). It takes ``--workers``/``--scheduler`` as every benchmark does, but
+only ``--workers 1``: its one measurement is a timed loop, which concurrent runs would slow.
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ import argparse
 import sys
 import time
 
-from _common import command, finish_machine, machine, machine_line, option_suffix, table, write_results
+from _common import (add_runner_arguments, command, finish_machine, machine, machine_line, option_suffix, serial_only,
+                     table, write_results)
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import jansen
 
@@ -21,7 +23,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=50)
     parser.add_argument("--angles", type=int, default=10_000)
+    add_runner_arguments(parser, default=1)
     args = parser.parse_args()
+    serial_only(parser, args, "its one measurement is a timed loop of simulate(), which runs beside it would slow")
     info = machine()
     linkage = jansen()
     simulate(linkage, args.angles)  # warm-up

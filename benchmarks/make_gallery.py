@@ -15,6 +15,9 @@ Three kinds of target:
   of a dense polyline), the timing of a constant-speed trace;
 - **random** linkages (:func:`linkage_micp.references.random_linkage`) moved to an arbitrary
   scale and placement; their generating linkage is saved beside the CSV (``random4_1.json``).
+
+It takes ``--workers``/``--scheduler`` as every benchmark does, but only ``--workers 1``: the
+whole gallery takes well under a second, less than a cluster takes to start.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from linkage_micp.cli import add_runner_arguments
 from linkage_micp.kinematics import crank_angles, simulate
 from linkage_micp.linkage import Linkage
 from linkage_micp.references import four_bar, jansen, random_linkage, watt_six_bar
@@ -147,7 +151,11 @@ def write_gallery(out: Path) -> list[dict[str, object]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "targets")
+    add_runner_arguments(parser, default=1)
     args = parser.parse_args()
+    from _common import serial_only  # here: the tests import this module without benchmarks/ on the path
+
+    serial_only(parser, args, "the whole gallery takes well under a second, less than a cluster takes to start")
     for entry in write_gallery(args.out):
         print(f"{entry['name']:18s} K={entry['K']} T={entry['T']:2d}  {entry['source']}")
 

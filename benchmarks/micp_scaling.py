@@ -28,6 +28,12 @@ Usage::
     python benchmarks/micp_scaling.py --quick    # about 10 min on 2 cores
     python benchmarks/micp_scaling.py --full     # the grid plus the 10-minute no-start runs
     python benchmarks/micp_scaling.py --diagnose # why five_node at (5, 10, 9) is slow, ~12 min
+    python benchmarks/micp_scaling.py --quick --workers 2 --threads 1   # two solves at a time
+
+``--workers N`` / ``--scheduler ADDR`` run the solves (or the ``--diagnose`` sub-problems) as
+independent tasks (``_common.run_tasks``); each solve times itself, so its times are then those of
+one worker beside the others (HiGHS's ``--threads`` per worker: ``--threads 1`` keeps N workers
+on N cores).
 
 Writes ``benchmarks/results/micp_scaling/<grid>.{md,json,png}``, ``<grid>`` one of ``quick``,
 ``full``, ``no_start`` (for ``--no-start``), and ``diagnose.{md,json}`` for ``--diagnose``: the
@@ -51,7 +57,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pyomo.environ as pyo  # noqa: E402
 
-from _common import command, figure_path, finish_machine, machine, machine_line, score, table, write_results  # noqa: E402
+from _common import (add_runner_arguments, command, figure_path, finish_machine, fmt, machine,  # noqa: E402
+                     machine_line, run_tasks, score, table, write_results)
 from linkage_micp.extract import extract_linkage, set_start  # noqa: E402
 from linkage_micp.kinematics import simulate  # noqa: E402
 from linkage_micp.model import MICPOptions, build_model, model_statistics  # noqa: E402
@@ -138,13 +145,12 @@ DIAGNOSE_COLUMNS = ("subproblem", "nodes", "binaries", "constraints", "cutoff", 
                     "wall_s", "bound", "bb_nodes")
 
 
-def diagnose(argv: list[str], threads: int) -> None:
-    """Run :data:`DIAGNOSE` and write ``micp_scaling/diagnose.{md,json}``."""
+def diagnose(argv: list[str], args: argparse.Namespace) -> None:
+    """Run :data:`DIAGNOSE` (each sub-problem a task) and write ``micp_scaling/diagnose.{md,json}``."""
+    threads = args.threads
     info = machine()
-    rows = []
-    for name, nodes, pins, time_limit in DIAGNOSE:
-        rows.append(restricted(name, nodes, pins, time_limit, threads))
-        print(rows[-1], flush=True)
+    tasks = {name: (name, nodes, pins, time_limit, threads) for name, nodes, pins, time_limit in DIAGNOSE}
+    rows = run_tasks(args, restricted, tasks, describe=progress_line)
     info = finish_machine(info)
     markdown = ["# MICP scaling: where the five-node proof is stuck", "",
                 f"`{command('micp_scaling.py', argv)}`", "", machine_line(info), "",
@@ -156,6 +162,11 @@ def diagnose(argv: list[str], threads: int) -> None:
                 "by 0 only).", "",
                 *table(DIAGNOSE_COLUMNS, ([r[k] for k in DIAGNOSE_COLUMNS] for r in rows))]
     write_results(STEM, "diagnose", markdown, {"machine": info, "rows": rows})
+
+
+def progress_line(row: dict) -> str:
+    """One finished solve on one line."""
+    return f"{row['status']} in {row['wall_s']:.1f} s, bound {fmt(row['bound'])}"
 
 
 def first_incumbent(history) -> float | None:
@@ -239,17 +250,17 @@ def main(argv: list[str]) -> None:
                         help="keep only runs with these solvers")
     parser.add_argument("--threads", type=int, default=2, help="HiGHS threads")
     parser.add_argument("--scip-sos", default="log", choices=("log", "native"), help="SCIP's SOS encoding")
+    add_runner_arguments(parser, default=1)   # serial unless asked
     args = parser.parse_args(argv)
     if args.diagnose:
-        diagnose(argv, args.threads)
+        diagnose(argv, args)
         return
     name = "quick" if args.quick else "no_start" if args.no_start else "full"
     runs = [r for r in {"quick": QUICK, "no_start": NO_START, "full": FULL}[name] if r.solver in args.solver]
     info = machine()
-    rows = []
-    for run in runs:
-        rows.append(measure(run, args.threads, args.scip_sos))
-        print({k: rows[-1][k] for k in COLUMNS}, flush=True)
+    tasks = {f"#{i} {r.target} {r.solver} {r.relaxation} (K, T, S) = {(r.K, r.T, r.S)} start {r.start} anchor {r.anchor}":
+             (r, args.threads, args.scip_sos) for i, r in enumerate(runs)}
+    rows = run_tasks(args, measure, tasks, describe=progress_line)
     info = finish_machine(info)
     figure = figure_path(STEM, name)
     draw(rows, figure)

@@ -28,6 +28,11 @@ Usage::
 
     python benchmarks/min_angle.py --targets kidney heart foot_path --angles 20 30 --nodes 4 5 6
     python benchmarks/min_angle.py --targets heart --angles 20 --nodes 4 --time 60 --no-micp
+    python benchmarks/min_angle.py --targets kidney heart --angles 30 --workers 2   # two cases at a time
+
+``--workers N`` / ``--scheduler ADDR`` run the cases (target, angle, K) as independent tasks
+(``_common.run_tasks``); both methods of a case stay in one task, one after the other, so each
+gets the same share of the machine; each one's ``--time`` is its own wall clock.
 
 Writes ``benchmarks/results/min_angle/<variant>.{md,json}``.
 """
@@ -43,8 +48,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import least_squares
 
-from _common import (TARGETS, GalleryTarget, command, finish_machine, gallery, machine, machine_line,
-                     option_suffix, table, timed, variant, write_results)
+from _common import (TARGETS, GalleryTarget, add_runner_arguments, command, finish_machine, fmt, gallery, machine,
+                     machine_line, option_suffix, run_tasks, table, timed, variant, write_results)
 from linkage_micp.enumeration import topologies_up_to
 from linkage_micp.errors import LinkageFormatError
 from linkage_micp.kinematics import simulate
@@ -148,6 +153,17 @@ def run_case(points: np.ndarray, max_nodes: int, angle_deg: float, args: argpars
             "plain": baseline, "plain_seconds": plain_seconds, "plain_starts": starts, "ratio": ratio}
 
 
+def case_row(name: str, points: np.ndarray, max_nodes: int, angle_deg: float, args: argparse.Namespace
+             ) -> dict[str, Any]:
+    """The table row of one case: target ``name``, then :func:`run_case`'s fields."""
+    return {"target": name, "T": len(points), **run_case(points, max_nodes, angle_deg, args)}
+
+
+def progress_line(row: dict[str, Any]) -> str:
+    """One finished case on one line."""
+    return f"pipeline {fmt(row['pipeline']['rms_rel'])} plain {fmt(row['plain']['rms_rel'])} ratio {fmt(row['ratio'])}"
+
+
 def markdown(rows: list[dict[str, Any]], args: argparse.Namespace, info: dict[str, Any]) -> list[str]:
     lines = ["# Minimum transmission angle: pipeline vs a plain multi-start fit", "",
              f"Command: `{args.command}` (seed {args.seed}).", machine_line(info), "",
@@ -169,19 +185,16 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-micp", action="store_true", help="the pipeline without its MICP stage")
     parser.add_argument("--make-foot-path", action="store_true", help="write targets/foot_path.csv and stop")
+    add_runner_arguments(parser, default=1)   # serial unless asked
     args = parser.parse_args(argv)
     if args.make_foot_path:
         make_foot_path()
         return 0
     args.command = command("min_angle.py", argv)
     info = machine()
-    rows = []
-    for target in targets(args.targets):
-        for angle in args.angles:
-            for k in args.nodes:
-                row = {"target": target.name, "T": len(target.points), **run_case(target.points, k, angle, args)}
-                print(row, flush=True)
-                rows.append(row)
+    tasks = {f"{target.name} {angle:g} deg K={k}": (target.name, target.points, k, angle, args)
+             for target in targets(args.targets) for angle in args.angles for k in args.nodes}
+    rows = run_tasks(args, case_row, tasks, describe=progress_line)
     name = (variant(False, args.time, 120.0, args.targets)
             + option_suffix(angles=([f"{a:g}" for a in args.angles], ["20", "30"]), nodes=(args.nodes, [4, 5, 6]))
             + ("_nomicp" if args.no_micp else ""))

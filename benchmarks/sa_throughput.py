@@ -5,6 +5,10 @@ Runs :func:`linkage_micp.baselines.simulated_annealing` with a budget of ``--sam
 prints one line per target: samples/s, acceptance rate, final ``rms_rel`` and node count.
 Run from the repository root: ``python benchmarks/sa_throughput.py``. Writes
 ``benchmarks/results/sa_throughput/full.{md,json}`` (other options name their own variant).
+
+``--workers N`` / ``--scheduler ADDR`` run the targets as tasks (``_common.run_tasks``), at most
+one per worker process: each run times itself, so samples/s is then *per worker* (cores shared
+with the other workers' runs); the errors reached are the same (a budget of samples, seeded).
 """
 
 from __future__ import annotations
@@ -12,10 +16,24 @@ from __future__ import annotations
 import argparse
 import sys
 
-from _common import command, finish_machine, gallery, machine, machine_line, option_suffix, table, write_results
+from _common import (add_runner_arguments, command, finish_machine, fmt, gallery, machine, machine_line, option_suffix,
+                     run_tasks, table, write_results)
 from linkage_micp.baselines import simulated_annealing
 
 NAMES = ("jansen", "heart", "random5_1")
+
+
+def run(name: str, K: int, points, samples: int, seed: int) -> dict:
+    """One SA run of ``samples`` candidates on one target: its throughput and the error reached."""
+    result = simulated_annealing(points, max_nodes=K, samples=samples, seed=seed)
+    return {"target": name, "K": K, "T": len(points), "samples_per_s": result.samples_per_second,
+            "acceptance": result.acceptance_rate, "rms_rel": result.error.rms_rel,
+            "nodes": len(result.linkage.nodes), "wall_s": result.wall_time}
+
+
+def progress_line(row: dict) -> str:
+    """One finished run on one line."""
+    return f"{row['samples_per_s']:.0f} samples/s, rms_rel {fmt(row['rms_rel'])}, {row['nodes']} nodes"
 
 
 def main() -> None:
@@ -23,15 +41,11 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=20_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--targets", nargs="+", default=list(NAMES))
+    add_runner_arguments(parser, default=1)   # serial unless asked
     args = parser.parse_args()
     info = machine()
-    rows = []
-    for g in gallery(args.targets):
-        result = simulated_annealing(g.points, max_nodes=g.K, samples=args.samples, seed=args.seed)
-        rows.append({"target": g.name, "K": g.K, "T": g.T, "samples_per_s": result.samples_per_second,
-                     "acceptance": result.acceptance_rate, "rms_rel": result.error.rms_rel,
-                     "nodes": len(result.linkage.nodes), "wall_s": result.wall_time})
-        print(rows[-1], flush=True)
+    tasks = {g.name: (g.name, g.K, g.points, args.samples, args.seed) for g in gallery(args.targets)}
+    rows = run_tasks(args, run, tasks, describe=progress_line)
     info = finish_machine(info)
     lines = [f"# Simulated annealing throughput ({args.samples} samples per target, seed {args.seed})", "",
              machine_line(info), "", f"Command: `{command('sa_throughput.py', sys.argv[1:])}`", "",

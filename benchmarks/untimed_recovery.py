@@ -17,6 +17,11 @@ Usage::
 
     python benchmarks/untimed_recovery.py               # 3 cases per K, 60 s each
     python benchmarks/untimed_recovery.py --cases 5 --time 120
+    python benchmarks/untimed_recovery.py --workers 2   # the cases two at a time
+
+``--workers N`` / ``--scheduler ADDR`` run the cases as independent tasks (``_common.run_tasks``),
+each a ``synth`` process of its own (serial inside: ``synth``'s own default is one worker); each
+one's time limit is its own clock, so beside other cases a run gets less of the machine.
 
 Writes ``benchmarks/results/untimed_recovery/<variant>.{md,json}`` and the targets and answers
 to ``results/untimed_recovery/linkages/<variant>/``.
@@ -35,8 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from _common import (command, finish_machine, fmt, linkage_dir, machine, machine_line, option_suffix, table,
-                     tests_module, variant, write_results)
+from _common import (add_runner_arguments, command, finish_machine, fmt, linkage_dir, machine, machine_line,
+                     option_suffix, run_tasks, table, tests_module, variant, write_results)
 from linkage_micp.kinematics import simulate
 from linkage_micp.linkage import FIXED, Linkage
 from linkage_micp.references import random_linkage
@@ -90,6 +95,11 @@ def run_case(K: int, case: int, budget: float, folder: Path) -> dict[str, Any]:
             "pass": bool(rms < GOAL)}
 
 
+def progress_line(row: dict[str, Any]) -> str:
+    """One finished case on one line (its row as JSON, the MICP statuses left out)."""
+    return json.dumps({k: v for k, v in row.items() if k != "micp"}, default=str)
+
+
 def markdown(rows: list[dict[str, Any]], budget: float) -> list[str]:
     """The table of every case and the count that meets :data:`GOAL`, per K."""
     body = table(["K", "case", "T", "nodes", "independent rms_rel", "library rms_rel", "MICP rounds", "wall (s)",
@@ -109,16 +119,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cases", type=int, default=3, help="hidden linkages per K (default 3)")
     ap.add_argument("--time", type=float, default=60.0, help="synth --time-limit in seconds (default 60)")
+    add_runner_arguments(ap, default=1)   # serial unless asked
     args = ap.parse_args()
     name = variant(False, args.time, 60.0, None) + option_suffix(cases=(args.cases, 3))
     folder = linkage_dir(STEM, name)
     folder.mkdir(parents=True, exist_ok=True)
     info = machine()
-    rows = []
-    for K in KS:
-        for case in range(1, args.cases + 1):
-            rows.append(run_case(K, case, args.time, folder))
-            print(json.dumps({k: v for k, v in rows[-1].items() if k != "micp"}, default=str), flush=True)
+    tasks = {f"K{K}_case{case}": (K, case, args.time, folder) for K in KS for case in range(1, args.cases + 1)}
+    rows = run_tasks(args, run_case, tasks, describe=progress_line)
     info = finish_machine(info)
     lines = ["# Hidden linkages without timing, recovered", "", machine_line(info), "",
              f"Command: `{command('untimed_recovery.py', sys.argv[1:])}`", "", *markdown(rows, args.time)]
