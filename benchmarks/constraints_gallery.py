@@ -203,7 +203,7 @@ def run_targets(targets: list[GalleryTarget], args: argparse.Namespace, name: st
     """Every case of every target, target by target: the unconstrained runs first (as tasks; the
     forbidden square is put where each one's crank centre is), then every constrained run (as
     tasks) with its target's unconstrained answer checked against its constraint too."""
-    plain = run_tasks(args, run_case, {g.name: (g, "none", None, args, name) for g in targets}, describe=progress)
+    plain = run_tasks(args, run_case, {f"{g.name} none": (g, "none", None, args, name) for g in targets}, describe=progress)
     bases = {r["target"]: None if r["linkage"] is None else Linkage.load(BENCH / r["linkage"]) for r in plain}
     tasks = {f"{g.name} {case}": (g, case, spec, bases[g.name], args, name)
              for g in targets for case, spec in case_specs(g, bases[g.name]).items()}

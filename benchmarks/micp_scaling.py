@@ -147,15 +147,14 @@ DIAGNOSE_COLUMNS = ("subproblem", "nodes", "binaries", "constraints", "cutoff", 
 
 def diagnose(argv: list[str], args: argparse.Namespace) -> None:
     """Run :data:`DIAGNOSE` (each sub-problem a task) and write ``micp_scaling/diagnose.{md,json}``."""
-    threads = args.threads
     info = machine()
-    tasks = {name: (name, nodes, pins, time_limit, threads) for name, nodes, pins, time_limit in DIAGNOSE}
+    tasks = {name: (name, nodes, pins, time_limit, args.threads) for name, nodes, pins, time_limit in DIAGNOSE}
     rows = run_tasks(args, restricted, tasks, describe=progress_line)
     info = finish_machine(info)
     markdown = ["# MICP scaling: where the five-node proof is stuck", "",
                 f"`{command('micp_scaling.py', argv)}`", "", machine_line(info), "",
                 "Target `five_node` (`compact_five_node`), (K, T, S) = (5, 10, 9), default options, HiGHS "
-                f"on {threads} threads, no start. Each row restricts the model to `nodes` used nodes (and "
+                f"on {args.threads} threads, no start. Each row restricts the model to `nodes` used nodes (and "
                 "the last one to the four-bar-with-coupler-point topology) and adds `objective <= cutoff`, "
                 "the start's objective 5 w: status `infeasible` proves that no such mechanism beats the "
                 "start; `bound` is the dual bound at the end (`nodes` w means the fit is still bounded "
