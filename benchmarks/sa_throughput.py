@@ -50,6 +50,8 @@ def main() -> None:
     lines = [f"# Simulated annealing throughput ({args.samples} samples per target, seed {args.seed})", "",
              machine_line(info), "", f"Command: `{command('sa_throughput.py', sys.argv[1:])}`", "",
              *table(list(rows[0]), [list(r.values()) for r in rows])]
+    if args.scheduler or args.workers != 1:
+        lines += ["", "The runs ran side by side, one per worker process: samples/s is per worker, on shared cores."]
     name = "full" + option_suffix(targets=(args.targets, list(NAMES)), samples=(args.samples, 20_000), seed=(args.seed, 0))
     write_results("sa_throughput", name, lines,
                   {"machine": info, "command": command("sa_throughput.py", sys.argv[1:]), "rows": rows})
