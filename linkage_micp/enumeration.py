@@ -16,22 +16,38 @@ Some of them add nothing to the curves smaller ones trace (:func:`redundant`: a 
 rigid point of a link all of whose children are rigid points of the same link): 0, 4, 18, 120,
 945 for ``K = 4 ... 8``. The incumbent engine's deep search (beyond ``K = 6``) skips them
 (:func:`irredundant_up_to`).
+
+The search (:func:`search_topologies`) takes seconds at ``K = 8`` (5 s on a quiet core), which
+every synthesis at that size would pay before its first fit; so its result ships with the
+package as a table (``data/topologies.json``, :data:`TABLE`), which :func:`enumerate_topologies`
+reads. ``python -m linkage_micp.enumeration`` rewrites the table from the search, and the test
+suite checks that the two agree, order included.
 """
 
 from __future__ import annotations
 
+import json
+import sys
 from functools import lru_cache
+from importlib import resources
 from itertools import combinations
+from pathlib import Path
 
 from .errors import OptionsError
 from .linkage import FIXED, MOTOR, MOVABLE
 from .topology import Topology, canonical_form, validate_topology
 
-__all__ = ["MAX_ENUMERATED_NODES", "enumerate_topologies", "topologies_up_to", "rigid_extensions", "redundant",
+__all__ = ["MAX_ENUMERATED_NODES", "TABLE", "search_topologies", "encode", "decode", "write_table",
+           "enumerate_topologies", "topologies_up_to", "rigid_extensions", "redundant",
            "irredundant_up_to"]
 
 MAX_ENUMERATED_NODES = 8
 """Largest ``K`` enumerated (1845 topologies; ``K = 9`` would be tens of thousands)."""
+
+TABLE = "topologies.json"
+"""The shipped result of :func:`search_topologies` for every ``K`` from 3 to
+:data:`MAX_ENUMERATED_NODES`, in the package's ``data`` folder: one :func:`encode` string per
+topology, in the search's order."""
 
 
 def _numberings(n_nodes: int) -> list[Topology]:
@@ -60,14 +76,56 @@ def _numberings(n_nodes: int) -> list[Topology]:
     return out
 
 
-@lru_cache(maxsize=None)
-def _enumerate(n_nodes: int) -> tuple[Topology, ...]:
-    """Cached body of :func:`enumerate_topologies`, as an immutable tuple."""
+def search_topologies(n_nodes: int) -> tuple[Topology, ...]:
+    """The enumeration itself: the canonical form of every numbering of :func:`_numberings` that
+    :func:`~linkage_micp.topology.validate_topology` passes, first occurrence kept (the order of
+    :func:`enumerate_topologies`)."""
     seen: dict[Topology, None] = {}
-    for numbered in _numberings(n_nodes):
+    for numbered in _numberings(_check_size(n_nodes, "search_topologies")):
         if not validate_topology(numbered):
             seen.setdefault(canonical_form(numbered), None)
     return tuple(seen)
+
+
+def encode(topology: Topology) -> str:
+    """A canonical topology as one line of :data:`TABLE`: a token per node, ``M`` the motor,
+    ``F`` a fixed pivot, two digits the parents of a movable node (the end effector is the last
+    node): ``"M F 01 02"`` is a four-bar's coupler point."""
+    if topology.end_effector != topology.size - 1:
+        raise OptionsError(f"encode: the end effector must be the last node (canonical form), got {topology!r}")
+    return " ".join("M" if kind == MOTOR else "F" if kind == FIXED else "".join(map(str, parents))
+                    for kind, parents in zip(topology.kinds, topology.parents))
+
+
+def decode(line: str) -> Topology:
+    """The :class:`~linkage_micp.topology.Topology` of one :func:`encode` line."""
+    tokens = line.split()
+    kinds = tuple(MOTOR if t == "M" else FIXED if t == "F" else MOVABLE for t in tokens)
+    parents = tuple(None if t in ("M", "F") else tuple(int(c) for c in t) for t in tokens)
+    return Topology(kinds, parents, len(tokens) - 1)
+
+
+@lru_cache(maxsize=None)
+def _table() -> dict[str, list[str]]:
+    return json.loads(resources.files("linkage_micp").joinpath("data", TABLE).read_text())["topologies"]
+
+
+@lru_cache(maxsize=None)
+def _enumerate(n_nodes: int) -> tuple[Topology, ...]:
+    """Cached body of :func:`enumerate_topologies`, as an immutable tuple: the shipped table."""
+    return tuple(decode(line) for line in _table()[str(n_nodes)])
+
+
+def write_table(path: str | Path) -> Path:
+    """Write :data:`TABLE` to ``path`` from :func:`search_topologies` (every ``K`` from 3 to
+    :data:`MAX_ENUMERATED_NODES`)."""
+    sizes = range(3, MAX_ENUMERATED_NODES + 1)
+    data = {"about": "linkage_micp.enumeration.search_topologies(K), one encode() line per topology, "
+                     "rewritten by python -m linkage_micp.enumeration",
+            "topologies": {str(k): [encode(t) for t in search_topologies(k)] for k in sizes}}
+    path = Path(path)
+    path.write_text(json.dumps(data, indent=0) + "\n")
+    return path
 
 
 def _check_size(n_nodes: int, name: str) -> int:
@@ -84,8 +142,8 @@ def enumerate_topologies(n_nodes: int) -> list[Topology]:
 
     Each is in canonical form (:func:`~linkage_micp.topology.canonical_form`): motor node 0, end
     effector ``n_nodes - 1``, and passes :func:`~linkage_micp.topology.validate_topology`.
-    Results are cached per size (``K = 7`` and ``K = 8`` take a fraction of a second and a few
-    seconds the first time). The order is deterministic.
+    Read from the shipped :data:`TABLE` (:func:`search_topologies`' result, milliseconds where the
+    search takes seconds at ``K = 8``) and cached per size. The order is deterministic.
     """
     return list(_enumerate(_check_size(n_nodes, "enumerate_topologies")))
 
@@ -133,3 +191,7 @@ def irredundant_up_to(max_nodes: int) -> list[Topology]:
     """The topologies of :func:`topologies_up_to` that are not :func:`redundant`, smallest first
     (1 + 2 + 4 + 21 + 121 + 900 for ``K = 3 ... 8``)."""
     return [t for t in topologies_up_to(max_nodes) if not redundant(t)]
+
+
+if __name__ == "__main__":
+    print(write_table(Path(__file__).parent / "data" / TABLE), file=sys.stderr)

@@ -5,8 +5,8 @@ from itertools import combinations
 import numpy as np
 import pytest
 
-from linkage_micp.enumeration import (enumerate_topologies, irredundant_up_to, redundant, rigid_extensions,
-                                      topologies_up_to)
+from linkage_micp.enumeration import (decode, encode, enumerate_topologies, irredundant_up_to, redundant,
+                                      rigid_extensions, search_topologies, topologies_up_to, write_table)
 from linkage_micp.errors import OptionsError
 from linkage_micp.kinematics import simulate
 from linkage_micp.linkage import Linkage
@@ -85,3 +85,22 @@ def test_a_redundant_node_left_out_moves_no_other_node():
     small = Linkage.from_pose([0.0, 0.0], 1, pose[[0, 1, 2, 4]], reduced.kinds, reduced.parents, end_effector=3)
     np.testing.assert_allclose(simulate(full, 90).end_effector_path, simulate(small, 90).end_effector_path,
                                atol=1e-9)
+
+
+@pytest.mark.parametrize("n_nodes", [3, 4, 5, 6, 7, pytest.param(8, marks=pytest.mark.slow)])
+def test_the_shipped_table_is_the_search_in_its_order(n_nodes):
+    assert tuple(enumerate_topologies(n_nodes)) == search_topologies(n_nodes)
+
+
+def test_encode_and_decode_are_inverse_and_write_table_writes_every_size(tmp_path, monkeypatch):
+    for t in topologies_up_to(6):
+        assert decode(encode(t)) == t
+    assert encode(enumerate_topologies(4)[0]) == "M F 01 02"
+    with pytest.raises(OptionsError, match="last node"):
+        encode(Topology(("motor", "fixed", "movable", "movable"), (None, None, (0, 1), (0, 2)), 2))
+    import linkage_micp.enumeration as enumeration
+    monkeypatch.setattr(enumeration, "search_topologies", lambda k: tuple(enumerate_topologies(min(k, 5))))
+    import json
+    written = json.loads(write_table(tmp_path / "t.json").read_text())["topologies"]
+    assert sorted(written, key=int) == [str(k) for k in range(3, 9)]
+    assert written["4"] == ["M F 01 02", "M F 01 12"]
