@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from linkage_micp.constraints import FixedCentre
+from linkage_micp.enumeration import topologies_up_to
 from linkage_micp.errors import OptionsError, SolverError
 from linkage_micp.incumbent import find_incumbents, fit_topology
 from linkage_micp.incumbent.angles import arc_length_angles, grid_angles, logits
@@ -138,7 +139,7 @@ def test_failed_refinement_is_ignored():
 def test_exact_fit_stops_the_search():
     target, _ = unit_target(four_bar())
     found = find_incumbents(target, 6, seed=0, rounds=3)
-    assert found[0].rms_rel <= 1e-10
+    assert found[0].rms_rel <= 1e-10 and found.stopped == "exact"
     assert len(found) < 50   # did not go on through every 5- and 6-node topology
 
 
@@ -201,6 +202,7 @@ def test_alignment_scores_match_the_direct_sums():
 
 def test_pinned_centre_recovers_a_hidden_four_bar_exactly():
     from linkage_micp.constraints import FixedCentre
+from linkage_micp.enumeration import topologies_up_to
 
     target, truth = unit_target(four_bar())
     topology = canonical_form(Topology.of(four_bar()))
@@ -327,12 +329,31 @@ def test_work_budget_and_rounds_are_honoured(monkeypatch):
 
     monkeypatch.setattr(incumbent, "fit_topology", counted)
     target, _ = unit_target(five_node())
-    find_incumbents(target, 4, work=200, seed=0)
+    assert find_incumbents(target, 4, work=200, seed=0).stopped == "work"
     spent = np.cumsum([2 * n for n in calls])
     assert spent[-2] < 200 <= spent[-1]                  # the last fit started under the budget
     calls.clear()
-    find_incumbents(target, 4, work=10**6, rounds=2, seed=0)
+    assert find_incumbents(target, 4, work=10**6, rounds=2, seed=0).stopped == "end"
     assert calls == [8] * 3 + [16] * 3                   # two rounds over the three topologies
+
+
+def test_a_search_the_clock_stops_says_so(monkeypatch):
+    """Fits that take longer than the whole time budget: the clock ends the search in round 0,
+    with work left, and the result says "time"."""
+    import time
+
+    import linkage_micp.incumbent.engine as incumbent
+
+    real = incumbent.fit_topology
+
+    def slow(topology, target, **options):
+        time.sleep(0.6)
+        return real(topology, target, **options)
+
+    monkeypatch.setattr(incumbent, "fit_topology", slow)
+    target, _ = unit_target(five_node())
+    found = find_incumbents(target, 5, work=10**6, time_budget=0.5, seed=0)
+    assert found.stopped == "time" and 1 <= len(found) < len(topologies_up_to(5))
 
 
 def test_same_seed_same_answer_on_a_slowed_run():

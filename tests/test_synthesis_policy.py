@@ -102,3 +102,21 @@ def test_an_exact_linkage_behind_a_smaller_inexact_answer_does_not_end_the_run()
     assert Run.exact(run)
     run.settings.solutions = 2            # both answers must be exact
     assert not Run.exact(run)
+
+
+def test_no_micp_is_built_after_the_clock_stopped_the_incumbent_stage(ellipse, monkeypatch):
+    """The incumbent engine's search says the time limit stopped it with work left: the MICP is
+    skipped (the report says why) and its time goes to the engine's own passes."""
+    import linkage_micp.incumbent as engine
+    from linkage_micp.incumbent import Incumbents
+
+    real = engine.find_incumbents
+
+    def stopped_by_the_clock(*args, **kwargs):
+        return Incumbents(list(real(*args, **kwargs)), "time")
+
+    monkeypatch.setattr(engine, "find_incumbents", stopped_by_the_clock)
+    result = synthesize(ellipse, max_nodes=4, seed=3, incumbent_work=WORK, time_limit=60, class_boxes=0)
+    assert "stopped the incumbent stage before its work budget was spent" in result.micp_skipped
+    assert not result.rounds and "micp_build" not in result.stage_times
+    assert _sources(result, "incumbent pass 2 #")

@@ -67,10 +67,10 @@ is :mod:`linkage_micp.kinematics.core`'s.
 
 from __future__ import annotations
 
-from .engine import DEFAULT_WORK, Candidate, default_refine_below, default_work, find_incumbents
+from .engine import DEFAULT_WORK, Candidate, Incumbents, default_refine_below, default_work, find_incumbents
 from .fit import Fit, FitSetup, fit_topology
 from .least_squares import hinge
 from .problem import FitView, Penalty
 
-__all__ = ["Fit", "Candidate", "FitSetup", "FitView", "Penalty", "hinge", "fit_topology", "find_incumbents",
+__all__ = ["Fit", "Candidate", "Incumbents", "FitSetup", "FitView", "Penalty", "hinge", "fit_topology", "find_incumbents",
            "DEFAULT_WORK", "default_refine_below", "default_work"]

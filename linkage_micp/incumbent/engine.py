@@ -31,7 +31,7 @@ from .fit import Fit, fit_topology
 from .halving import halving_work, successive_halving
 from .pool import FitJob, FitTask, consume_in_order, tasks_of
 
-__all__ = ["DEFAULT_WORK", "DEEP_FROM", "DEEP_STARTS", "DEEP_REFINED", "DEEP_FINISH_SHARE", "KEEP", "MAX_STARTS",
+__all__ = ["Incumbents", "DEFAULT_WORK", "DEEP_FROM", "DEEP_STARTS", "DEEP_REFINED", "DEEP_FINISH_SHARE", "KEEP", "MAX_STARTS",
            "REFINE_BELOW", "Candidate", "deep_search", "default_starts", "searched_topologies",
            "default_refine_below", "default_work", "find_incumbents"]
 
@@ -298,9 +298,9 @@ def find_incumbents(
     ``rms_rel <= tolerance`` (several, when alternatives are wanted), and when ``time_budget`` seconds (wall clock,
     checked before each round and after each task of the pool) are spent: the clock only stops work, so the result depends only on
     ``seed`` and the options (each fit draws from a generator seeded with ``seed``, the round and
-    the topology's position) unless the time budget cuts the search short. Returns one
+    the topology's position) unless the time budget cuts the search short. Returns :class:`Incumbents`, one
     :class:`Candidate` per topology fitted — its best linkage over all rounds — assembling ones
-    first, then by ``sum_sq``, then by size; none at once when no topology is admitted.
+    first, then by ``sum_sq``, then by size (none at once when no topology is admitted), and what stopped the search.
 
     ``runner``: an entered :class:`~linkage_micp.runner.Runner` on which each round's fits run as
     a pool of tasks (:mod:`~linkage_micp.incumbent.pool`; None: serially in this process). Each
@@ -328,7 +328,18 @@ def find_incumbents(
     successive_halving(len(topologies), lambda arms, round_, starts: search.round(runner, arms, round_, starts),
                        search.rank, n_starts=n_starts, max_starts=max_starts, keep=keep, rounds=rounds)
     search.finish(DEEP_REFINED if deep_search(max_nodes) else 1)
-    return sorted(search.best.values(), key=lambda c: c.rank_key)
+    return Incumbents(sorted(search.best.values(), key=lambda c: c.rank_key), search.stopped)
+
+
+class Incumbents(list):
+    """What :func:`find_incumbents` returns: its :class:`Candidate` s, best first (a list), and
+    ``stopped``, what ended the search: ``"time"`` (the clock, work left undone), ``"work"`` (the
+    work budget spent), ``"exact"`` (enough exact candidates) or ``"end"`` (successive halving
+    ran to its last round, or to ``rounds``)."""
+
+    def __init__(self, candidates: list[Candidate], stopped: str) -> None:
+        super().__init__(candidates)
+        self.stopped = stopped
 
 
 @dataclass(frozen=True)
@@ -358,6 +369,7 @@ class _Search:
         self.best: dict[int, Candidate] = {}
         self.spent = 0
         self.tried: set[int] = set()       # topologies whose best candidate went through refinement
+        self.stopped = "end"               # what stopped the search (Incumbents.stopped)
 
     def rank(self, index: int) -> tuple[bool, float, int]:
         """Successive halving's rank of topology ``index``: its best candidate's rank key."""
@@ -386,10 +398,18 @@ class _Search:
             jobs.append(FitJob(index, round_, starts))
             self.spent += starts * self.directions
         if not jobs or not self._in_time():
+            self.stopped = "time" if jobs else "work"
             return False
         tasks = tasks_of(jobs, self.topologies, self.directions, self._task)
         done = consume_in_order(runner or Runner(workers=1), tasks, self._consume, self._in_time)
+        if not done:
+            self.stopped = "exact" if self._exact_count() >= self.stopping.exact_needed else "time"
+        elif len(jobs) < len(arms):
+            self.stopped = "work"
         return done and len(jobs) == len(arms)
+
+    def _exact_count(self) -> int:
+        return sum(_exact(c, self.stopping.tolerance) for c in self.best.values())
 
     def _consume(self, job: FitJob, ranked: list[Candidate]) -> bool:
         """One fit's candidates, in the order of the search: the topology's best kept (refined
@@ -408,8 +428,7 @@ class _Search:
             self.tried.discard(index)
             if tried:
                 self.tried.add(index)
-        exact = sum(_exact(c, self.stopping.tolerance) for c in self.best.values())
-        return exact < self.stopping.exact_needed
+        return self._exact_count() < self.stopping.exact_needed
 
     def finish(self, leaders: int) -> None:
         """The best candidates of the ``leaders`` best topologies refined when they have not been

@@ -30,7 +30,7 @@ from .run import Run
 
 if TYPE_CHECKING:
     from ..constraints import DesignConstraint
-    from ..incumbent import Candidate
+    from ..incumbent import Candidate, Incumbents
     from ..topology import Topology
 
 __all__ = ["incumbents", "more_incumbents", "pass_seed", "refine_candidate", "REFINE_MARGIN", "REGION_MARGINS",
@@ -126,9 +126,10 @@ def incumbents(run: Run, budget: float) -> None:
     shaped by the constraints and the minimum angle (:func:`_fit_options`), exact refinement
     within ``budget`` seconds and the run's work budget; verify the best few (``max(3, 2 k)`` for
     ``solutions = k``, each refined). The best :data:`LEADERS` topologies are kept on the run
-    (:attr:`Run.leaders`) for :func:`more_incumbents`."""
+    (:attr:`Run.leaders`) for :func:`more_incumbents`, and what stopped its search
+    (:attr:`Run.incumbent_stopped`, :class:`~linkage_micp.incumbent.Incumbents`)."""
     found = _search(run, budget, run.settings.seed, "incumbent")
-    run.leaders = [c.topology for c in found[:LEADERS]]
+    run.leaders, run.incumbent_stopped = [c.topology for c in found[:LEADERS]], found.stopped
     _verify_found(run, found, "incumbent")
 
 
@@ -164,7 +165,7 @@ def pass_seed(seed: int, number: int) -> int:
 
 
 def _search(run: Run, budget: float, seed: int, label: str, *, leaders: Sequence[Topology] | None = None,
-            n_starts: int | None = None) -> list[Candidate]:
+            n_starts: int | None = None) -> Incumbents:
     """One run of :func:`~linkage_micp.incumbent.find_incumbents` within ``budget`` seconds and
     the run's work budget, from ``seed``, on the topologies the design constraints admit (and,
     when given, only ``leaders``), with ``n_starts`` starts per crank direction in its first

@@ -59,6 +59,7 @@ class Run:
         self.micp_class: MICPClass | None = None
         self.micp_skipped: str | None = None
         self.leaders: list[Topology] = []   # the incumbent stage's best topologies, fitted again by later passes
+        self.incumbent_stopped = "end"      # what ended the incumbent stage's search (Incumbents.stopped)
         self.runner: Runner | None = None   # where the incumbent engine's fits run (synthesize enters it once)
         self.class_bound: ClassBound | None = None   # the class-bound stage's (synthesis.class_stage)
 
