@@ -21,6 +21,7 @@ Usage::
     python benchmarks/deep_recovery.py                           # 3 cases per K, 300 s, 2 workers
     python benchmarks/deep_recovery.py --quick                   # 2 cases per K, 120 s
     python benchmarks/deep_recovery.py --quick --workers 1
+    python benchmarks/deep_recovery.py --scheduler tcp://127.0.0.1:8786   # a running Dask cluster
     python benchmarks/deep_recovery.py --quick --time 300 --first 3   # cases 3 and 4: other seeds
 
 Writes ``benchmarks/results/deep_recovery/<variant>.{md,json}`` and the targets and answers to
@@ -41,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from _common import (command, finish_machine, fmt, linkage_dir, machine, machine_line, option_suffix, table,
+from _common import (add_runner_arguments, command, finish_machine, fmt, linkage_dir, machine, machine_line, option_suffix, table,
                      tests_module, variant, write_results)
 from linkage_micp.enumeration import redundant, topologies_up_to
 from linkage_micp.kinematics import crank_angles, simulate
@@ -78,14 +79,15 @@ def hidden_case(K: int, case: int) -> tuple[Linkage, np.ndarray]:
     return hidden, simulate(hidden, crank_angles(T)).end_effector_path * scale + offset
 
 
-def run_case(K: int, case: int, budget: float, workers: int, folder: Path) -> dict[str, Any]:
-    """Synthesize one case through the CLI and score its answer independently."""
+def run_case(K: int, case: int, budget: float, where: list[str], folder: Path) -> dict[str, Any]:
+    """Synthesize one case through the CLI (``where``: its ``--workers N`` or ``--scheduler
+    ADDR``) and score its answer independently."""
     hidden, target = hidden_case(K, case)
     index = topologies_up_to(K).index(canonical_form(Topology.of(hidden)))
     csv = save_target(folder / f"K{K}_case{case}.csv", target)
     out = folder / f"K{K}_case{case}"
     cmd = [sys.executable, "-m", "linkage_micp.cli", "synth", str(csv), "--max-nodes", str(K),
-           "--time-limit", f"{budget:g}", "--workers", str(workers), "--quiet", "--out", str(out)]
+           "--time-limit", f"{budget:g}", *where, "--quiet", "--out", str(out)]
     start = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True)
     row: dict[str, Any] = dict(K=K, case=case, T=len(target), hidden_index=index, exit=done.returncode,
@@ -102,7 +104,7 @@ def run_case(K: int, case: int, budget: float, workers: int, folder: Path) -> di
             "pass": bool(rms < GOAL)}
 
 
-def markdown(rows: list[dict[str, Any]], budget: float, workers: int) -> list[str]:
+def markdown(rows: list[dict[str, Any]], budget: float, where: list[str]) -> list[str]:
     """The table of every case and the count that meets :data:`GOAL`, per K."""
     body = table(["K", "case", "T", "hidden index", "topologies fitted", "nodes", "independent rms_rel",
                   "library rms_rel", "wall (s)", f"< {GOAL:g}"],
@@ -111,7 +113,7 @@ def markdown(rows: list[dict[str, Any]], budget: float, workers: int) -> list[st
                    "yes" if r["pass"] else "no"] for r in rows])
     counts = [f"K = {K}: {sum(r['pass'] for r in rows if r['K'] == K)} of {sum(r['K'] == K for r in rows)}"
               for K in sorted({r["K"] for r in rows})]
-    return [f"`synth --max-nodes K --time-limit {budget:g} --workers {workers}` on hidden non-degenerate "
+    return [f"`synth --max-nodes K --time-limit {budget:g} {' '.join(where)}` on hidden non-degenerate "
             "linkages, timed; rms_rel by the independent simulator at the target's crank angles. "
             "`hidden index`: the hidden topology's position among all topologies of up to K nodes "
             "(`topologies_up_to`, smallest first; the deep search fits only the irredundant ones); "
@@ -125,12 +127,13 @@ def main() -> None:
     ap.add_argument("--cases", type=int, default=None, help="hidden linkages per K (default 3, quick 2)")
     ap.add_argument("--first", type=int, default=1, help="number of the first case (default 1; other seeds)")
     ap.add_argument("--time", type=float, default=None, help="synth --time-limit in seconds (default 300, quick 120)")
-    ap.add_argument("--workers", type=int, default=2, help="synth --workers (default 2)")
+    add_runner_arguments(ap, default=2)   # passed on to synth: each case uses every worker
     ap.add_argument("--ks", type=int, nargs="+", default=list(KS), help="node counts (default 7 8)")
     args = ap.parse_args()
     default_time, default_cases = (120.0, 2) if args.quick else (300.0, 3)
     budget = default_time if args.time is None else args.time
     cases = default_cases if args.cases is None else args.cases
+    where = ["--scheduler", args.scheduler] if args.scheduler else ["--workers", str(args.workers)]
     name = variant(args.quick, budget, default_time, None) + option_suffix(
         cases=(cases, default_cases), first=(args.first, 1), workers=(args.workers, 2), K=(args.ks, list(KS)))
     folder = linkage_dir(STEM, name)
@@ -138,11 +141,11 @@ def main() -> None:
     rows = []
     for K in args.ks:
         for case in range(args.first, args.first + cases):
-            rows.append(run_case(K, case, budget, args.workers, folder))
+            rows.append(run_case(K, case, budget, where, folder))
             print(json.dumps(rows[-1], default=str), flush=True)
     info = finish_machine(info)
     lines = ["# Hidden 7- and 8-node linkages, recovered", "", machine_line(info), "",
-             f"Command: `{command('deep_recovery.py', sys.argv[1:])}`", "", *markdown(rows, budget, args.workers)]
+             f"Command: `{command('deep_recovery.py', sys.argv[1:])}`", "", *markdown(rows, budget, where)]
     write_results(STEM, name, lines, {"command": command("deep_recovery.py", sys.argv[1:]), "variant": name,
                                       "time": budget, "workers": args.workers, "rows": rows, "machine": info})
 
