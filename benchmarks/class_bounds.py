@@ -28,19 +28,21 @@ four-node linkage (30 s, 5 degree angles) gives the samples' sum of squares ``be
 (``results/class_bounds/shape_<NAME>_seconds<S>.{md,json}``).
 
 Each row gives the boxes bounded per second (of the whole run, workers together). ``--workers
-N`` runs the subtrees on a local Dask cluster of N workers (``full_seconds<S>_workers<N>``).
+N`` runs the subtrees on a local Dask cluster of N workers (``full_seconds<S>_workers<N>``),
+``--scheduler ADDR`` on a running cluster; ``--shape`` runs on 2 local workers unless told.
 
 Usage::
 
-    python benchmarks/class_bounds.py [SECONDS per run, default 120] [--workers N]
+    python benchmarks/class_bounds.py [SECONDS per run, default 120] [--workers N | --scheduler ADDR]
     python benchmarks/class_bounds.py --cell [BOXES per run, default 30000]
     python benchmarks/class_bounds.py --tasks [BOXES per subtree, default 200000]
     python benchmarks/class_bounds.py --speedup [BOXES per subtree, default 1000000]
-    python benchmarks/class_bounds.py --shape NAME [SECONDS, default 600]
+    python benchmarks/class_bounds.py --shape NAME [SECONDS, default 600] [--workers N | --scheduler ADDR]
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import json
 import math
@@ -50,7 +52,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from _common import TARGETS, command, finish_machine, machine, machine_line, option_suffix, table, write_results
+from _common import (TARGETS, add_runner_arguments, command, finish_machine, machine, machine_line, option_suffix,
+                     runner_of, serial_only, table, write_results)
 from linkage_micp.bounds import class_bound, class_tasks
 from linkage_micp.bounds.search import Layout, Task, _polish, evaluate, run_task
 from linkage_micp.enumeration import enumerate_topologies
@@ -78,8 +81,7 @@ def _best_four_bar(q: np.ndarray, min_sin: float) -> tuple[Task, np.ndarray]:
     return task, min(fits, key=lambda pair: pair[0])
 
 
-def cell(argv: list[str]) -> None:
-    boxes = int(argv[0]) if argv else 30_000
+def cell(boxes: int) -> None:
     q = normalize(simulate(compact_five_node(), 10).end_effector_path)[0]
     task, (fit, best) = _best_four_bar(q, math.sin(math.radians(5)))
     info, rows = machine(), []
@@ -108,9 +110,8 @@ def _five_node_four_bar() -> tuple[np.ndarray, dict]:
     return five, dict(box=options.box, min_length=options.min_length, min_sin=math.sin(2 * math.pi / options.sectors))
 
 
-def speedup(argv: list[str]) -> None:
+def speedup(per_task: int) -> None:
     """The module docstring's ``--speedup``: 1 worker against 2 on the same bound."""
-    per_task = int(argv[0]) if argv else 1_000_000
     target, keywords = _five_node_four_bar()
     topology = enumerate_topologies(4)[0]
     subtrees = len(class_tasks(normalize(target)[0], topology, rel_tol=1.0, abs_tol=1e-12, max_boxes=1,
@@ -135,16 +136,15 @@ def speedup(argv: list[str]) -> None:
                   {"machine": info, "rows": rows, "speedup": ratio, "agree": agree, "records": records})
 
 
-def shape(argv: list[str]) -> None:
-    """The module docstring's ``--shape``."""
-    name, limit = argv[0], float(argv[1]) if len(argv) > 1 else 600.0
+def shape(name: str, limit: float, args: argparse.Namespace) -> None:
+    """The module docstring's ``--shape``, its subtrees on the runner of ``args``."""
     target = load_target(TARGETS / f"{name}.csv")
     q = normalize(target)[0]
     min_sin = math.sin(math.radians(5))
     info = machine()
     found = find_incumbents(q, 4, time_budget=30.0, required_sin=min_sin)
     best = min(trajectory_error(c.linkage, q, dense=len(q)).sum_sq for c in found if c.assembles)
-    with Runner(workers=2) as runner:
+    with runner_of(args) as runner:
         result = class_bound(target, 4, min_sin=min_sin, rel_tol=3.0, cutoff=best / 4, time_limit=limit, runner=runner)
     record = result.to_dict()
     row = {"target": name, "incumbent_sum_sq": best, "cutoff": best / 4, **{k: record[k] for k in COLUMNS}}
@@ -157,10 +157,9 @@ def shape(argv: list[str]) -> None:
                   {"machine": info, "row": row, "record": record})
 
 
-def tasks(argv: list[str]) -> None:
+def tasks(boxes: int) -> None:
     """Every subtree of the four-bar of ``compact_five_node`` (T = 10, MICP angles, cutoff 1e-4)
     run alone to a budget of boxes: which complete, in how many boxes and seconds."""
-    boxes = int(argv[0]) if argv else 200_000
     five, keywords = _five_node_four_bar()
     subtrees = class_tasks(normalize(five)[0], enumerate_topologies(4)[0], rel_tol=1.0, abs_tol=1e-12,
                            max_boxes=boxes, deadline=None, **keywords)
@@ -181,33 +180,46 @@ def tasks(argv: list[str]) -> None:
     write_results("class_bounds", "tasks" + option_suffix(boxes=(boxes, 200_000)), lines, {"machine": info, "rows": rows})
 
 
-def _workers(argv: list[str]) -> tuple[list[str], int]:
-    """``argv`` without ``--workers N``, and N (1: serial)."""
-    if "--workers" not in argv:
-        return argv, 1
-    k = argv.index("--workers")
-    return argv[:k] + argv[k + 2:], int(argv[k + 1])
+def _arguments(argv: list[str]) -> tuple[argparse.ArgumentParser, argparse.Namespace]:
+    """The modes of the module docstring; ``--workers N`` / ``--scheduler ADDR`` run the subtrees
+    of the four runs (default: serially) or of ``--shape`` (default: a local cluster of 2)."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--cell", type=int, nargs="?", const=30_000, metavar="BOXES",
+                      help="the box bound on one cell (default 30000 boxes per run)")
+    mode.add_argument("--tasks", type=int, nargs="?", const=200_000, metavar="BOXES",
+                      help="every four-bar subtree alone (default 200000 boxes per subtree)")
+    mode.add_argument("--speedup", type=int, nargs="?", const=1_000_000, metavar="BOXES",
+                      help="one bound on 1 and on 2 local workers (default 1000000 boxes per subtree)")
+    mode.add_argument("--shape", metavar="NAME", help="the factor-2 question on a gallery shape")
+    ap.add_argument("seconds", type=float, nargs="?", default=None,
+                    help="seconds per run (default 120; --shape: 600)")
+    add_runner_arguments(ap, default=None)
+    return ap, ap.parse_args(argv)
 
 
 def main(argv: list[str]) -> None:
-    if argv[:1] == ["--cell"]:
-        return cell(argv[1:])
-    if argv[:1] == ["--tasks"]:
-        return tasks(argv[1:])
-    if argv[:1] == ["--speedup"]:
-        return speedup(argv[1:])
-    if argv[:1] == ["--shape"]:
-        return shape(argv[1:])
-    rest, workers = _workers(argv)
-    limit = float(rest[0]) if rest else 120.0
-    runner = Runner(workers=workers) if workers > 1 else None
-    with runner if runner is not None else contextlib.nullcontext():
+    ap, args = _arguments(argv)
+    if args.cell is not None or args.tasks is not None or args.speedup is not None:
+        args.workers = args.workers or 1
+        serial_only(ap, args, "--cell and --tasks time one subtree alone, --speedup starts its own clusters of 1 and 2")
+        return cell(args.cell) if args.cell is not None else tasks(args.tasks) if args.tasks is not None \
+            else speedup(args.speedup)
+    if args.shape is not None:
+        args.workers = args.workers or 2
+        return shape(args.shape, 600.0 if args.seconds is None else args.seconds, args)
+    args.workers = args.workers or 1
+    limit = 120.0 if args.seconds is None else args.seconds
+    workers = args.workers
+    distributed = args.scheduler is not None or workers > 1
+    with runner_of(args) if distributed else contextlib.nullcontext() as runner:
         rows, info = _runs(limit, runner)
-    lines = [f"# Class bounds ({limit:g} s per run, {workers} worker{'s' * (workers > 1)})", "", machine_line(info), "",
+    where = f"scheduler {args.scheduler}" if args.scheduler else f"{workers} worker{'s' * (workers > 1)}"
+    lines = [f"# Class bounds ({limit:g} s per run, {where})", "", machine_line(info), "",
              f"Command: `{command('class_bounds.py', argv)}`", "",
              *table(["run", *COLUMNS, "boxes_per_s"], [list(r.values()) for r in rows])]
     write_results("class_bounds", "full" + option_suffix(seconds=(limit, 120.0), workers=(workers, 1)), lines,
-                  {"machine": info, "workers": workers, "rows": rows})
+                  {"machine": info, "workers": workers, "scheduler": args.scheduler, "rows": rows})
 
 
 def _runs(limit: float, runner: Runner | None) -> tuple[list[dict], dict]:

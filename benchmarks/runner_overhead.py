@@ -16,7 +16,7 @@ single-threaded processes (:class:`linkage_micp.runner.Runner`):
   (as a synthesis runs inside Pyomo): the CPU of the task threads and of every process
   (``RUSAGE_SELF`` + ``RUSAGE_CHILDREN``).
 
-    python benchmarks/runner_overhead.py [--workers 2] [--trivial 400] [--tiny 8]
+    python benchmarks/runner_overhead.py [--workers 2 | --scheduler ADDR] [--trivial 400] [--tiny 8]
     python benchmarks/runner_overhead.py --settings [--workers 2]
 
 Prints one JSON object and writes it, with a table, to ``benchmarks/results/runner_overhead/full.{md,json}``
@@ -33,7 +33,7 @@ import resource
 import sys
 import time
 
-from _common import command, finish_machine, machine, machine_line, option_suffix, table, write_results
+from _common import add_runner_arguments, command, finish_machine, machine, machine_line, option_suffix, table, write_results
 from linkage_micp.kinematics import simulate
 from linkage_micp.references import four_bar
 from linkage_micp.runner import LOCAL_CLUSTER_CONFIG, Runner
@@ -55,10 +55,12 @@ def tiny_row(seed: int) -> dict:
     return {"seed": seed, "ok": result.ok, "rms_rel": result.verification.error.rms_rel, "bound": result.bound}
 
 
-def timed_map(workers: int, fn, count: int) -> dict:
-    """Start a runner, map ``fn`` over ``count`` seeds, stop it; the times of each part."""
+def timed_map(workers: int | str, fn, count: int) -> dict:
+    """Start a runner (``workers``: a count, or a running scheduler's address), map ``fn`` over
+    ``count`` seeds, stop it; the times of each part."""
     started = time.perf_counter()
-    with Runner(workers=workers) as runner:
+    where = {"scheduler": workers} if isinstance(workers, str) else {"workers": workers}
+    with Runner(**where) as runner:
         ready = time.perf_counter()
         runner.map_ordered(fn, {i: i for i in range(count)})
         mapped = time.perf_counter()
@@ -142,18 +144,21 @@ def main_settings(args: argparse.Namespace) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--workers", type=int, default=2)
+    add_runner_arguments(parser, default=2)   # the cluster measured against the serial runner
     parser.add_argument("--trivial", type=int, default=400)
     parser.add_argument("--tiny", type=int, default=8)
     parser.add_argument("--settings", action="store_true", help="the cost of the Dask settings and the dashboard")
     args = parser.parse_args()
     if args.settings:
+        if args.scheduler:
+            parser.error("--settings starts its own local clusters (it measures their settings); drop --scheduler")
         main_settings(args)
         return
     info = machine()
     one = tiny_synthesis(0)
-    out = {"trivial": [timed_map(w, identity, args.trivial) for w in (1, args.workers)],
-           "tiny_synthesis": [timed_map(w, tiny_row, args.tiny) for w in (1, args.workers)],
+    cluster = args.scheduler or args.workers
+    out = {"trivial": [timed_map(w, identity, args.trivial) for w in (1, cluster)],
+           "tiny_synthesis": [timed_map(w, tiny_row, args.tiny) for w in (1, cluster)],
            "pickled_bytes": {"summary_row": len(pickle.dumps(tiny_row(0))), "synthesis_result": len(pickle.dumps(one))}}
     info = finish_machine(info)
     print(json.dumps(out, indent=1))
@@ -163,7 +168,8 @@ def main() -> None:
              *table(list(rows[0]), [list(r.values()) for r in rows]), "",
              f"Pickled size of a task's return: a summary row {out['pickled_bytes']['summary_row']} B, a whole "
              f"SynthesisResult {out['pickled_bytes']['synthesis_result']} B."]
-    name = "full" + option_suffix(workers=(args.workers, 2), trivial=(args.trivial, 400), tiny=(args.tiny, 8))
+    name = "full" + option_suffix(workers=(args.workers, 2), trivial=(args.trivial, 400), tiny=(args.tiny, 8)) + \
+        ("_scheduler" if args.scheduler else "")
     write_results("runner_overhead", name, lines, {"machine": info, **out})
 
 

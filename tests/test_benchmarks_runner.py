@@ -16,7 +16,7 @@ import pytest
 
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
 
-OWN_RUNNER = {"class_bounds", "deep_recovery", "runner_overhead", "sweep_speedup"}
+OWN_RUNNER = {"sweep_speedup"}
 """Scripts with a runner handling of their own (measuring the runner itself, or one Runner for
 several phases), changed by their owners; not checked here."""
 
