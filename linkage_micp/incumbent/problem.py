@@ -9,8 +9,9 @@ the pose). The crank angles at which the linkage is evaluated are an explicit ar
 may give each start its own angles. Under free timing (``Problem.timing == "free"``) ``x`` has
 ``T`` more columns, the gap logits of the sample angles (:mod:`~linkage_micp.incumbent.angles`):
 the grid angles follow from them, and their derivatives propagate through the crank pin and the
-dyads like any other parameter's. Every formula (crank pin, dyad, transmission sine, their
-derivatives) is :mod:`linkage_micp.kinematics.core`'s.
+dyads like any other parameter's. The kinematics (crank pin, dyad, transmission sine, their
+derivatives) is computed by the compiled kernel :mod:`~linkage_micp.incumbent.kernel`, the
+compiled form of :mod:`linkage_micp.kinematics.core`'s formulas.
 """
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..kinematics import crank_pin, dyad, dyad_derivative, rod, transmission_sine_derivative
+from ..kinematics import rod
 from ..linkage import FIXED, MOTOR, MOVABLE
 from ..topology import Topology
 from .angles import grid_angles
+from .kernel import Kinematics, kinematics
 
 __all__ = ["Penalty", "FitView", "Problem", "rod_length", "forward", "view", "residuals"]
 
@@ -113,39 +115,6 @@ def rod_length(x: np.ndarray, i: int, j: int, jacobian: bool) -> tuple[np.ndarra
     return length, d
 
 
-def _motor(x: np.ndarray, i: int, theta: np.ndarray, jacobian: bool, d_theta: np.ndarray | None = None
-           ) -> tuple[np.ndarray, np.ndarray | None]:
-    """The motor node ``i`` turned by ``theta`` ``(B, G)`` about the crank centre (Eq. rotation)
-    and its derivative ``(B, G, 2, P)``: the rotation with respect to the node's pose, ``I - R``
-    with respect to the centre, and, when ``theta`` depends on the parameters (``d_theta``
-    ``(B, G, P)``), ``dR/dtheta arm = perp(N_m - c)`` times ``d_theta``."""
-    col = 2 + 2 * i
-    centre = x[:, None, 0:2]
-    path, rotation = crank_pin(centre, x[:, None, col:col + 2] - centre, theta)
-    if not jacobian:
-        return path, None
-    d = np.zeros((*theta.shape, 2, x.shape[1]))
-    for k in range(2):
-        for j in range(2):
-            d[:, :, k, col + j] = rotation[k][j]
-            d[:, :, k, j] = (k == j) - rotation[k][j]
-    if d_theta is not None:
-        arm = path - centre
-        d += np.stack([-arm[..., 1], arm[..., 0]], axis=-1)[..., None] * d_theta[:, :, None, :]
-    return path, d
-
-
-def _fixed(x: np.ndarray, i: int, shape: tuple[int, ...], jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """The fixed node ``i`` broadcast to ``shape`` ``(B, G, 2)`` and its derivative ``(B, 1, 2, P)``."""
-    col = 2 + 2 * i
-    path = np.broadcast_to(x[:, None, col:col + 2], shape)
-    if not jacobian:
-        return path, None
-    d = np.zeros((len(x), 1, 2, x.shape[1]))
-    d[:, :, 0, col] = d[:, :, 1, col + 1] = 1.0
-    return path, d
-
-
 def forward(problem: Problem, x: np.ndarray, direction: np.ndarray, orientation: np.ndarray,
             angles: np.ndarray, jacobian: bool, d_angles: np.ndarray | None = None
             ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
@@ -156,41 +125,30 @@ def forward(problem: Problem, x: np.ndarray, direction: np.ndarray, orientation:
     the ``G`` crank angles ``(G,)`` (or ``(B, G)``, one row per start) at which to evaluate, and
     ``d_angles`` ``(B, G, P)`` their derivatives when they depend on ``x`` (free timing).
     Returns the node paths ``(B, G, 2)``, the dyad sines ``(B, G)``, and their derivatives
-    ``(B, G, 2, P)`` and ``(B, G, P)`` with respect to ``x`` (empty lists without ``jacobian``;
-    the sines' only when ``problem.sin_weight``). The motor node turns about the centre,
+    ``(B, G, 2, P)`` (``(B, 1, 2, P)`` for a fixed node) and ``(B, G, P)`` with respect to ``x``
+    (empty lists without ``jacobian``; the sines' only when ``problem.sin_weight``), views of
+    :func:`_kinematics`'s stacked arrays. The motor node turns about the centre,
     ``c + R(direction t) (N_m(0) - c)`` (the crank of the format); each movable node is the dyad
-    of its parents with the pose's rod lengths (NaN where the circles do not meet), differentiated
-    by :func:`~linkage_micp.kinematics.dyad_derivative`.
+    of its parents with the pose's rod lengths (NaN where the circles do not meet).
     """
-    topology = problem.topology
-    theta = np.broadcast_to(direction[:, None] * angles, (len(x), np.shape(angles)[-1]))
-    d_theta = None if d_angles is None or not jacobian else direction[:, None, None] * d_angles
-    paths: list[np.ndarray] = []
-    sines: list[np.ndarray] = []
-    d_paths: list[np.ndarray] = []
-    d_sines: list[np.ndarray] = []
-    for i, kind in enumerate(topology.kinds):
-        if kind == MOTOR:
-            path, d = _motor(x, i, theta, jacobian, d_theta)
-        elif kind == FIXED:
-            path, d = _fixed(x, i, paths[0].shape, jacobian)
-        else:
-            p1, p2 = topology.parents[i]
-            (r1, dr1), (r2, dr2) = (rod_length(x, i, p, jacobian) for p in (p1, p2))
-            r1, r2 = r1[:, None], r2[:, None]
-            path, _, sin = dyad(paths[p1], paths[p2], r1, r2, orientation[:, i, None])
-            sines.append(sin)
-            d = None
-            if jacobian:
-                dr1, dr2 = dr1[:, None, :], dr2[:, None, :]
-                d = dyad_derivative(path, paths[p1], paths[p2], r1, r2, d_paths[p1], d_paths[p2], dr1, dr2)
-                if problem.sin_weight:
-                    d_sines.append(transmission_sine_derivative(path, paths[p1], paths[p2], r1, r2, sin, d,
-                                                                d_paths[p1], d_paths[p2], dr1, dr2))
-        paths.append(path)
-        if jacobian:
-            d_paths.append(d)
-    return paths, sines, d_paths, d_sines
+    return _lists(problem.topology, _kinematics(problem, x, direction, orientation, angles, jacobian, d_angles))
+
+
+def _kinematics(problem: Problem, x: np.ndarray, direction: np.ndarray, orientation: np.ndarray,
+                angles: np.ndarray, jacobian: bool, d_angles: np.ndarray | None) -> Kinematics:
+    """The compiled kernel's stacked paths, sines and derivatives
+    (:func:`~linkage_micp.incumbent.kernel.kinematics`, the core's formulas; the sines'
+    derivatives only when ``problem.sin_weight``)."""
+    return kinematics(problem.topology, x, direction, orientation, angles, jacobian, bool(problem.sin_weight),
+                      d_angles)
+
+
+def _lists(topology: Topology, k: Kinematics) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray],
+                                                       list[np.ndarray]]:
+    """:func:`forward`'s per-node lists of views of ``k``'s stacked arrays."""
+    d_paths = [] if k.d_paths is None else [d[:, :1] if kind == FIXED else d
+                                             for d, kind in zip(k.d_paths, topology.kinds)]
+    return list(k.paths), list(k.sines), d_paths, [] if k.d_sines is None else list(k.d_sines)
 
 
 def view(topology: Topology, x: np.ndarray, paths: list[np.ndarray], d_paths: list[np.ndarray],
@@ -221,28 +179,31 @@ def residuals(problem: Problem, x: np.ndarray, direction: np.ndarray, orientatio
     problem's grid, or under free timing the angles of ``x``'s gap logits, differentiated). NaN
     rows do not assemble (floating-point warnings are silenced: NaN marks them)."""
     angles, d_angles = problem.grid(x, jacobian) if angles is None else (angles, None)
-    paths, sines, d_paths, d_sines = forward(problem, x, direction, orientation, angles, jacobian, d_angles)
-    ee, step = problem.topology.end_effector, problem.substeps
+    k = _kinematics(problem, x, direction, orientation, angles, jacobian, d_angles)
+    count, ee, step = len(x), problem.topology.end_effector, problem.substeps
     grid = slice(0, len(problem.target) * step, step)       # the samples (the checks follow the grid)
-    parts = [(paths[ee][:, grid] - problem.target).reshape(len(x), -1)]
-    d_parts = [d_paths[ee][:, grid].reshape(len(x), -1, x.shape[1])] if jacobian else []
+    parts = [(k.paths[ee][:, grid] - problem.target).reshape(count, -1)]
+    d_parts = [k.d_paths[ee][:, grid].reshape(count, -1, x.shape[1])] if jacobian else []
     if problem.penalties:
+        paths, _, d_paths, _ = _lists(problem.topology, k)
         seen = view(problem.topology, x, paths, d_paths, jacobian)
         for penalty in problem.penalties:
             value, d_value = penalty(seen)
             parts.append(problem.penalty_weight * value)
             if jacobian:
                 d_parts.append(problem.penalty_weight * d_value)
+    sines = k.sines.transpose(1, 0, 2).reshape(count, -1)     # (B, M G), dyad by dyad
     if problem.sin_weight:
-        parts += [problem.sin_weight * np.maximum(0.0, problem.min_sin - np.abs(s)) for s in sines]
+        parts.append(problem.sin_weight * np.maximum(0.0, problem.min_sin - np.abs(sines)))
     geometry = x[:, :problem.geometry]
     parts.append(np.maximum(0.0, np.abs(geometry) - problem.box))
     r = np.concatenate(parts, axis=1)
     if not jacobian:
         return r, None
     if problem.sin_weight:
-        d_parts += [np.where((np.abs(s) < problem.min_sin)[..., None], -problem.sin_weight * np.sign(s)[..., None] * ds,
-                             0.0) for s, ds in zip(sines, d_sines)]
+        d_sines = k.d_sines.transpose(1, 0, 2, 3).reshape(count, sines.shape[1], -1)
+        d_parts.append(np.where((np.abs(sines) < problem.min_sin)[..., None],
+                                -problem.sin_weight * np.sign(sines)[..., None] * d_sines, 0.0))
     d_parts.append(np.where(np.abs(geometry) > problem.box, np.sign(geometry), 0.0)[:, :, None]
                    * np.eye(problem.geometry, x.shape[1]))
     return r, np.concatenate(d_parts, axis=1)

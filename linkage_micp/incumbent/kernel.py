@@ -1,0 +1,232 @@
+"""The incumbent engine's forward kinematics, compiled: every node's path on the fitting grid,
+the dyad sines and their exact derivatives for ``B`` parameter vectors of one topology in one
+call (numba, ``@njit(cache=True)``).
+
+This is the compiled form of :mod:`linkage_micp.kinematics.core`'s formulas, which stay the
+reference (simulation, and the tests this kernel is checked against to ~1e-12): the crank pin
+``c + R(theta) (N_m(0) - c)`` (Eq. rotation, :func:`~linkage_micp.kinematics.core.crank_pin`)
+and its derivative, incl. ``perp(N_m - c) dtheta`` under free timing; the dyad's circle
+intersection ``N = P1 + a u + o h perp(u)`` with its orientation, NaN where the circles do not
+meet (Eq. dyad, :func:`~linkage_micp.kinematics.core.dyad`); the implicit derivative of the
+circle equations by Cramer's rule (:func:`~linkage_micp.kinematics.core.dyad_derivative`); the
+transmission sine ``o h d / (r1 r2)`` and its derivative
+(:func:`~linkage_micp.kinematics.core.transmission_sine_derivative`); the rod lengths and their
+unit-vector gradients (:func:`~linkage_micp.kinematics.core.rod`). Every determinant is the
+core's :func:`~linkage_micp.kinematics.core.signed_area`, compiled as it is (a cross product
+``cross(a, b)`` is ``signed_area(a, b, 0)``).
+
+Why: the fits batch only a few starts of one topology (arrays ``(B~4-16, G~16, 2, P~18)``), so
+numpy's per-call overhead, not arithmetic, was most of a fit's time. Parameters ``x`` ``(B, P)``
+are :mod:`~linkage_micp.incumbent.problem`'s: the crank centre, then each node's position at
+crank angle 0 (the gap logits, if any, after them only enter through ``d_angles``).
+
+The compiled code is cached next to this module (``__pycache__``) on first use; numba keys the
+cache on this file only, so after a change of ``signed_area`` in the core delete the cache files
+(``__pycache__/kernel.*.nbi``/``.nbc``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numba import njit
+
+from ..kinematics.core import signed_area
+from ..linkage import FIXED, MOTOR, MOVABLE
+from ..topology import Topology
+
+__all__ = ["Kinematics", "compiled_topology", "kinematics"]
+
+_KIND_CODES = {MOTOR: 0, FIXED: 1, MOVABLE: 2}
+_MOTOR, _FIXED = 0, 1
+
+_area = njit(error_model="numpy")(signed_area)
+_ORIGIN = (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """The kernel's output for ``B`` parameter vectors on ``G`` crank angles, stacked by node:
+    ``paths`` ``(K, B, G, 2)`` (a fixed node repeated over the grid), ``sines`` ``(M, B, G)`` of
+    the ``M`` movable nodes in node order, and their derivatives ``d_paths`` ``(K, B, G, 2, P)``
+    and ``d_sines`` ``(M, B, G, P)`` (None when not asked for)."""
+
+    paths: np.ndarray
+    sines: np.ndarray
+    d_paths: np.ndarray | None
+    d_sines: np.ndarray | None
+
+
+@lru_cache(maxsize=4096)
+def compiled_topology(topology: Topology) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's description of ``topology``: node kind codes ``(K,)`` (motor 0, fixed 1,
+    movable 2) and parents ``(K, 2)`` (-1 for a node without)."""
+    kinds = np.array([_KIND_CODES[k] for k in topology.kinds], dtype=np.int64)
+    parents = np.array([p if p is not None else (-1, -1) for p in topology.parents], dtype=np.int64)
+    kinds.flags.writeable = parents.flags.writeable = False
+    return kinds, parents
+
+
+def kinematics(topology: Topology, x: np.ndarray, direction: np.ndarray, orientation: np.ndarray,
+               angles: np.ndarray, jacobian: bool, sine_derivative: bool,
+               d_angles: np.ndarray | None = None) -> Kinematics:
+    """Paths, dyad sines and (with ``jacobian``) their derivatives of the parameters ``x``
+    ``(B, P)`` with crank directions ``direction`` ``(B,)`` and orientations ``orientation``
+    ``(B, K)``, at the crank angles ``angles`` ``(G,)`` or ``(B, G)``; ``d_angles`` ``(B, G, P)``
+    their derivatives when they depend on ``x`` (free timing). The sines' derivatives only when
+    ``sine_derivative`` (and ``jacobian``)."""
+    kinds, parents = compiled_topology(topology)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    angles = np.ascontiguousarray(np.broadcast_to(angles, (len(x), np.shape(angles)[-1])), dtype=np.float64)
+    free = d_angles is not None and jacobian
+    d_angles = np.ascontiguousarray(d_angles, dtype=np.float64) if free else np.empty((0, 0, 0))
+    paths, sines, d_paths, d_sines = _forward(
+        kinds, parents, x, np.ascontiguousarray(direction, dtype=np.float64),
+        np.ascontiguousarray(orientation, dtype=np.float64), angles, d_angles, free, jacobian,
+        jacobian and sine_derivative)
+    return Kinematics(paths, sines, d_paths if jacobian else None,
+                      d_sines if jacobian and sine_derivative else None)
+
+
+@njit(cache=True, error_model="numpy")
+def _rods(kinds, parents, x, b, lengths, d_lengths, jacobian):
+    """Rod lengths ``lengths[i, j] = |N_i - N_pj|`` of the pose of row ``b`` and, with
+    ``jacobian``, their gradients ``d_lengths[i, j]`` ``(P,)``: the unit vector ``+-(N_i - N_p) /
+    |N_i - N_p|`` at both nodes' columns (core ``rod``)."""
+    for i in range(len(kinds)):
+        if kinds[i] != 2:
+            continue
+        for j in range(2):
+            a, c = 2 + 2 * i, 2 + 2 * parents[i, j]
+            vx, vy = x[b, a] - x[b, c], x[b, a + 1] - x[b, c + 1]
+            length = math.hypot(vx, vy)
+            lengths[i, j] = length
+            if jacobian:
+                d_lengths[i, j, :] = 0.0
+                d_lengths[i, j, a] += vx / length
+                d_lengths[i, j, a + 1] += vy / length
+                d_lengths[i, j, c] -= vx / length
+                d_lengths[i, j, c + 1] -= vy / length
+
+
+@njit(cache=True, error_model="numpy")
+def _crank(x, b, col, theta, d_theta, free, path, d_path, jacobian):
+    """The motor node (pose column ``col``) of row ``b`` turned by ``theta`` about the crank
+    centre (Eq. rotation, core ``crank_pin``) into ``path`` ``(2,)``, and its derivative
+    ``d_path`` ``(2, P)``: ``R`` for the node's pose, ``I - R`` for the centre, plus
+    ``perp(N_m - c) d_theta`` when ``free``."""
+    cx, cy = x[b, 0], x[b, 1]
+    ax, ay = x[b, col] - cx, x[b, col + 1] - cy
+    cos, sin = math.cos(theta), math.sin(theta)
+    path[0] = cx + (cos * ax - sin * ay)
+    path[1] = cy + (sin * ax + cos * ay)
+    if not jacobian:
+        return
+    d_path[:, :] = 0.0
+    d_path[0, col], d_path[0, col + 1], d_path[1, col], d_path[1, col + 1] = cos, -sin, sin, cos
+    d_path[0, 0], d_path[0, 1], d_path[1, 0], d_path[1, 1] = 1.0 - cos, sin, -sin, 1.0 - cos
+    if free:
+        arm_x, arm_y = path[0] - cx, path[1] - cy
+        for p in range(d_path.shape[1]):
+            d_path[0, p] += -arm_y * d_theta[p]
+            d_path[1, p] += arm_x * d_theta[p]
+
+
+@njit(cache=True, error_model="numpy")
+def _dyad(p1, p2, r1, r2, o, node):
+    """The dyad node of parents ``p1``, ``p2`` ``(2,)`` with rods ``r1``, ``r2`` and orientation
+    ``o`` into ``node`` (Eq. dyad, core ``dyad``: NaN where the circles do not meet, also where
+    the parents coincide); returns its transmission sine ``o h d / (r1 r2)``."""
+    dx, dy = p2[0] - p1[0], p2[1] - p1[1]
+    d2 = dx * dx + dy * dy
+    d = math.sqrt(d2)
+    a = (r1 * r1 - r2 * r2 + d2) / (2.0 * d)
+    h2 = r1 * r1 - a * a if d2 > 0.0 else -1.0
+    h = math.sqrt(h2) if h2 >= 0.0 else math.nan
+    ux, uy = dx / d, dy / d
+    node[0] = p1[0] + a * ux + (o * h) * -uy
+    node[1] = p1[1] + a * uy + (o * h) * ux
+    return o * h * d / (r1 * r2)
+
+
+@njit(cache=True, error_model="numpy")
+def _dyad_derivative(node, p1, p2, r1, r2, d_p1, d_p2, d_r1, d_r2, d_node):
+    """The dyad node's derivative ``d_node`` ``(2, P)`` from its parents' ``d_p1``, ``d_p2``
+    ``(2, P)`` and its rods' ``d_r1``, ``d_r2`` ``(P,)`` (core ``dyad_derivative``: Cramer's rule
+    on ``(N - P_j) . dN = (N - P_j) . dP_j + r_j dr_j`` with determinant ``cross(N - P1, N - P2)``,
+    the core's ``signed_area(P1, P2, N)``)."""
+    v1x, v1y, v2x, v2y = node[0] - p1[0], node[1] - p1[1], node[0] - p2[0], node[1] - p2[1]
+    det = _area((p1[0], p1[1]), (p2[0], p2[1]), (node[0], node[1]))
+    for p in range(d_node.shape[1]):
+        rhs1 = v1x * d_p1[0, p] + v1y * d_p1[1, p] + r1 * d_r1[p]
+        rhs2 = v2x * d_p2[0, p] + v2y * d_p2[1, p] + r2 * d_r2[p]
+        d_node[0, p] = (v2y * rhs1 - v1y * rhs2) / det
+        d_node[1, p] = (v1x * rhs2 - v2x * rhs1) / det
+
+
+@njit(cache=True, error_model="numpy")
+def _sine_derivative(node, p1, p2, r1, r2, sine, d_node, d_p1, d_p2, d_r1, d_r2, d_sine):
+    """The transmission sine's derivative ``d_sine`` ``(P,)`` (core
+    ``transmission_sine_derivative``): ``d cross(N - P1, N - P2) / (r1 r2) - sine (dr1 / r1 +
+    dr2 / r2)``, the cross product's derivative ``cross(dv1, v2) + cross(v1, dv2)``."""
+    v1 = (node[0] - p1[0], node[1] - p1[1])
+    v2 = (node[0] - p2[0], node[1] - p2[1])
+    for p in range(d_sine.shape[0]):
+        dv1 = (d_node[0, p] - d_p1[0, p], d_node[1, p] - d_p1[1, p])
+        dv2 = (d_node[0, p] - d_p2[0, p], d_node[1, p] - d_p2[1, p])
+        d_det = _area(dv1, v2, _ORIGIN) + _area(v1, dv2, _ORIGIN)
+        d_sine[p] = d_det / (r1 * r2) - sine * (d_r1[p] / r1 + d_r2[p] / r2)
+
+
+@njit(cache=True, error_model="numpy")
+def _forward(kinds, parents, x, direction, orientation, angles, d_angles, free, jacobian, sine_derivative):
+    """The kernel: every row ``b``, grid angle ``g`` and node in order (parents before children),
+    into freshly allocated ``paths``, ``sines``, ``d_paths``, ``d_sines`` (:class:`Kinematics`;
+    the derivatives have a last axis of length 0 without ``jacobian``)."""
+    count, grid, nodes, size = x.shape[0], angles.shape[1], len(kinds), x.shape[1]
+    width = size if jacobian else 0
+    movable = np.empty(nodes, dtype=np.int64)
+    n_sines = 0
+    for i in range(nodes):
+        movable[i] = n_sines
+        n_sines += kinds[i] == 2
+    paths = np.empty((nodes, count, grid, 2))
+    sines = np.empty((n_sines, count, grid))
+    d_paths = np.empty((nodes, count, grid, 2, width))
+    d_sines = np.empty((n_sines, count, grid, width if sine_derivative else 0))
+    lengths = np.empty((nodes, 2))
+    d_lengths = np.empty((nodes, 2, width))
+    d_theta = np.empty(width)
+    for b in range(count):
+        _rods(kinds, parents, x, b, lengths, d_lengths, jacobian)
+        for g in range(grid):
+            theta = direction[b] * angles[b, g]
+            if free:
+                for p in range(width):
+                    d_theta[p] = direction[b] * d_angles[b, g, p]
+            for i in range(nodes):
+                path, d_path = paths[i, b, g], d_paths[i, b, g]
+                col = 2 + 2 * i
+                if kinds[i] == _MOTOR:
+                    _crank(x, b, col, theta, d_theta, free, path, d_path, jacobian)
+                elif kinds[i] == _FIXED:
+                    path[0], path[1] = x[b, col], x[b, col + 1]
+                    if jacobian:
+                        d_path[:, :] = 0.0
+                        d_path[0, col] = d_path[1, col + 1] = 1.0
+                else:
+                    q1, q2, m = parents[i, 0], parents[i, 1], movable[i]
+                    r1, r2 = lengths[i, 0], lengths[i, 1]
+                    sine = _dyad(paths[q1, b, g], paths[q2, b, g], r1, r2, orientation[b, i], path)
+                    sines[m, b, g] = sine
+                    if jacobian:
+                        _dyad_derivative(path, paths[q1, b, g], paths[q2, b, g], r1, r2, d_paths[q1, b, g],
+                                         d_paths[q2, b, g], d_lengths[i, 0], d_lengths[i, 1], d_path)
+                    if sine_derivative:
+                        _sine_derivative(path, paths[q1, b, g], paths[q2, b, g], r1, r2, sine, d_path,
+                                         d_paths[q1, b, g], d_paths[q2, b, g], d_lengths[i, 0], d_lengths[i, 1],
+                                         d_sines[m, b, g])
+    return paths, sines, d_paths, d_sines
