@@ -177,7 +177,7 @@ def _sine_derivative(node, p1, p2, r1, r2, sine, d_node, d_p1, d_p2, d_r1, d_r2,
     for p in range(d_sine.shape[0]):
         dv1 = (d_node[0, p] - d_p1[0, p], d_node[1, p] - d_p1[1, p])
         dv2 = (d_node[0, p] - d_p2[0, p], d_node[1, p] - d_p2[1, p])
-        d_det = _area(dv1, v2, _ORIGIN) + _area(v1, dv2, _ORIGIN)
+        d_det = _area(dv1, v2, _ORIGIN) + v1[0] * dv2[1] + v1[1] * -dv2[0]   # the core's order of sums
         d_sine[p] = d_det / (r1 * r2) - sine * (d_r1[p] / r1 + d_r2[p] / r2)
 
 
