@@ -80,7 +80,7 @@ def kinematics(topology: Topology, x: np.ndarray, direction: np.ndarray, orienta
     ``sine_derivative`` (and ``jacobian``)."""
     kinds, parents = compiled_topology(topology)
     x = np.ascontiguousarray(x, dtype=np.float64)
-    angles = np.ascontiguousarray(np.broadcast_to(angles, (len(x), np.shape(angles)[-1])), dtype=np.float64)
+    angles = np.ascontiguousarray(angles, dtype=np.float64).reshape(-1, np.shape(angles)[-1])
     free = d_angles is not None and jacobian
     d_angles = np.ascontiguousarray(d_angles, dtype=np.float64) if free else np.empty((0, 0, 0))
     paths, sines, d_paths, d_sines = _forward(
@@ -184,7 +184,7 @@ def _sine_derivative(node, p1, p2, r1, r2, sine, d_node, d_p1, d_p2, d_r1, d_r2,
 @njit(cache=True, error_model="numpy")
 def _forward(kinds, parents, x, direction, orientation, angles, d_angles, free, jacobian, sine_derivative):
     """The kernel: every row ``b``, grid angle ``g`` and node in order (parents before children),
-    into freshly allocated ``paths``, ``sines``, ``d_paths``, ``d_sines`` (:class:`Kinematics`;
+    at the angles ``angles`` ``(B, G)`` (or ``(1, G)``, the same for every row), into freshly allocated ``paths``, ``sines``, ``d_paths``, ``d_sines`` (:class:`Kinematics`;
     the derivatives have a last axis of length 0 without ``jacobian``)."""
     count, grid, nodes, size = x.shape[0], angles.shape[1], len(kinds), x.shape[1]
     width = size if jacobian else 0
@@ -203,7 +203,7 @@ def _forward(kinds, parents, x, direction, orientation, angles, d_angles, free, 
     for b in range(count):
         _rods(kinds, parents, x, b, lengths, d_lengths, jacobian)
         for g in range(grid):
-            theta = direction[b] * angles[b, g]
+            theta = direction[b] * angles[b if angles.shape[0] > 1 else 0, g]
             if free:
                 for p in range(width):
                     d_theta[p] = direction[b] * d_angles[b, g, p]

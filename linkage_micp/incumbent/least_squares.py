@@ -55,7 +55,9 @@ def levenberg_marquardt(
     cost drops (``lam /= 3``) and otherwise raises ``lam`` fourfold; a non-assembling trial (NaN
     residual) is a failed step. A start stops when its cost falls below 1e-26, its relative
     decrease below 1e-12, ``lam`` reaches 1e10, or its Jacobian is not finite (a rod of length
-    0). Returns the final points and residuals.
+    0; read off the diagonal of ``J'J``, non-finite exactly when a column of ``J`` is, or is so
+    large that its square overflows, where no step could be taken either). Returns the final
+    points and residuals.
     """
     count, n = x.shape
     x = x.copy()
@@ -69,14 +71,18 @@ def levenberg_marquardt(
         if rows.size == 0:
             break
         ra, jac = residual(x[rows], rows, True)
-        broken = ~np.isfinite(jac).all(axis=(1, 2))
-        active[rows[broken]] = False
-        rows, ra, jac = rows[~broken], ra[~broken], jac[~broken]
-        if rows.size == 0:
-            break
-        xa, free = x[rows], ~frozen[rows]
-        jac = jac * free[:, None, :]
-        normal = jac.transpose(0, 2, 1) @ jac
+        free = ~frozen[rows]
+        if not free.all():
+            jac = jac * free[:, None, :]
+        with np.errstate(all="ignore"):      # a non-finite Jacobian: its row is dropped next
+            normal = jac.transpose(0, 2, 1) @ jac
+        broken = ~np.isfinite(np.diagonal(normal, axis1=1, axis2=2)).all(axis=1)
+        if broken.any():
+            active[rows[broken]] = False
+            rows, ra, jac, normal, free = rows[~broken], ra[~broken], jac[~broken], normal[~broken], free[~broken]
+            if rows.size == 0:
+                break
+        xa = x[rows]
         gradient = jac.transpose(0, 2, 1) @ ra[..., None]
         diagonal = np.diagonal(normal, axis1=1, axis2=2) + 1e-12
         damped = normal + (lam[rows, None, None] * diagonal[:, :, None] + ~free[:, :, None]) * eye
