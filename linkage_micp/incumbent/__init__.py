@@ -56,7 +56,8 @@ the one verification reports, and carries its matched angles.
 
 The package's modules: :mod:`~linkage_micp.incumbent.angles` (the free-timing angle
 parametrization), :mod:`~linkage_micp.incumbent.problem` (parameters, forward kinematics
-with derivatives, residuals), :mod:`~linkage_micp.incumbent.starts` (random and aligned starts,
+with derivatives, residuals), :mod:`~linkage_micp.incumbent.kernel` (that forward kinematics
+compiled), :mod:`~linkage_micp.incumbent.starts` (random and aligned starts,
 pinned nodes), :mod:`~linkage_micp.incumbent.least_squares` (Levenberg-Marquardt, :func:`hinge`),
 :mod:`~linkage_micp.incumbent.fit` (:class:`FitSetup`, :func:`fit_topology`),
 :mod:`~linkage_micp.incumbent.halving` (the start schedule), :mod:`~linkage_micp.incumbent.pool`

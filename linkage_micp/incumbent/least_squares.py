@@ -72,9 +72,9 @@ def levenberg_marquardt(
             break
         ra, jac = residual(x[rows], rows, True)
         free = ~frozen[rows]
-        if not free.all():
-            jac = jac * free[:, None, :]
         with np.errstate(all="ignore"):      # a non-finite Jacobian: its row is dropped next
+            if not free.all():
+                jac = jac * free[:, None, :]
             normal = jac.transpose(0, 2, 1) @ jac
         broken = ~np.isfinite(np.diagonal(normal, axis1=1, axis2=2)).all(axis=1)
         if broken.any():
