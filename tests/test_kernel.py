@@ -147,3 +147,17 @@ def test_the_compiled_code_is_cached_and_two_processes_may_compile_it_at_once(tm
     again = started()
     value, misses = again.communicate()[0].split()
     assert again.returncode == 0 and value == outs[0][0] and misses == "0"
+
+
+@pytest.mark.parametrize("bad", ["x", "direction", "orientation", "angles", "d_angles"])
+def test_a_wrong_shape_is_an_error_naming_the_array(bad):
+    from linkage_micp.errors import OptionsError
+
+    topology = next(t for t in topologies_up_to(5) if t.size == 5)
+    args = {"x": np.zeros((3, 12)), "direction": np.ones(3), "orientation": np.ones((3, 5)),
+            "angles": np.zeros((3, 8)), "d_angles": np.zeros((3, 8, 12))}
+    args[bad] = {"x": np.zeros((3, 10)), "direction": np.ones(2), "orientation": np.ones((3, 4)),
+                 "angles": np.zeros((2, 8)), "d_angles": np.zeros((3, 7, 12))}[bad]
+    with pytest.raises(OptionsError, match=bad):
+        kinematics(topology, args["x"], args["direction"], args["orientation"], args["angles"], True, True,
+                   args["d_angles"])

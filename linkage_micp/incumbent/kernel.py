@@ -34,6 +34,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
+from ..errors import OptionsError
 from ..kinematics.core import signed_area
 from ..linkage import FIXED, MOTOR, MOVABLE
 from ..topology import Topology
@@ -41,7 +42,7 @@ from ..topology import Topology
 __all__ = ["Kinematics", "compiled_topology", "kinematics"]
 
 _KIND_CODES = {MOTOR: 0, FIXED: 1, MOVABLE: 2}
-_MOTOR, _FIXED = 0, 1
+_MOTOR, _FIXED, _MOVABLE = (_KIND_CODES[k] for k in (MOTOR, FIXED, MOVABLE))
 
 _area = njit(error_model="numpy")(signed_area)
 _ORIGIN = (0.0, 0.0)
@@ -80,15 +81,37 @@ def kinematics(topology: Topology, x: np.ndarray, direction: np.ndarray, orienta
     ``sine_derivative`` (and ``jacobian``)."""
     kinds, parents = compiled_topology(topology)
     x = np.ascontiguousarray(x, dtype=np.float64)
+    direction = np.ascontiguousarray(direction, dtype=np.float64)
+    orientation = np.ascontiguousarray(orientation, dtype=np.float64)
     angles = np.ascontiguousarray(angles, dtype=np.float64).reshape(-1, np.shape(angles)[-1])
+    jacobian, sine_derivative = bool(jacobian), bool(jacobian and sine_derivative)
     free = d_angles is not None and jacobian
     d_angles = np.ascontiguousarray(d_angles, dtype=np.float64) if free else np.empty((0, 0, 0))
-    paths, sines, d_paths, d_sines = _forward(
-        kinds, parents, x, np.ascontiguousarray(direction, dtype=np.float64),
-        np.ascontiguousarray(orientation, dtype=np.float64), angles, d_angles, free, jacobian,
-        jacobian and sine_derivative)
+    _check_shapes(len(kinds), x, direction, orientation, angles, d_angles if free else None)
+    paths, sines, d_paths, d_sines = _forward(kinds, parents, x, direction, orientation, angles, d_angles, free,
+                                              jacobian, sine_derivative)
     return Kinematics(paths, sines, d_paths if jacobian else None,
                       d_sines if jacobian and sine_derivative else None)
+
+
+def _check_shapes(nodes: int, x: np.ndarray, direction: np.ndarray, orientation: np.ndarray, angles: np.ndarray,
+                  d_angles: np.ndarray | None) -> None:
+    """The kernel reads without bounds checks: every array must have the shape
+    :func:`kinematics` documents, else :class:`~linkage_micp.errors.OptionsError` names it."""
+    count, size = len(x), 2 + 2 * nodes
+    checks = [("x", x.shape, x.ndim == 2 and x.shape[1] >= size, f"(B, >= {size})")]
+    if checks[0][2]:
+        grid, width = angles.shape[1], x.shape[1]
+        checks += [("direction", direction.shape, direction.shape == (count,), f"({count},)"),
+                   ("orientation", orientation.shape, orientation.shape == (count, nodes), f"({count}, {nodes})"),
+                   ("angles", angles.shape, angles.shape[0] in (1, count), f"(G,) or ({count}, G)")]
+        if d_angles is not None:
+            checks.append(("d_angles", d_angles.shape, d_angles.shape == (count, grid, width),
+                           f"({count}, {grid}, {width})"))
+    for name, shape, good, wanted in checks:
+        if not good:
+            raise OptionsError(f"kinematics: {name} has shape {shape}, expected {wanted} for {count} parameter "
+                               f"vectors of a {nodes}-node topology; give arrays of those shapes")
 
 
 @njit(cache=True, error_model="numpy")
@@ -97,7 +120,7 @@ def _rods(kinds, parents, x, b, lengths, d_lengths, jacobian):
     ``jacobian``, their gradients ``d_lengths[i, j]`` ``(P,)``: the unit vector ``+-(N_i - N_p) /
     |N_i - N_p|`` at both nodes' columns (core ``rod``)."""
     for i in range(len(kinds)):
-        if kinds[i] != 2:
+        if kinds[i] != _MOVABLE:
             continue
         for j in range(2):
             a, c = 2 + 2 * i, 2 + 2 * parents[i, j]
@@ -192,7 +215,7 @@ def _forward(kinds, parents, x, direction, orientation, angles, d_angles, free, 
     n_sines = 0
     for i in range(nodes):
         movable[i] = n_sines
-        n_sines += kinds[i] == 2
+        n_sines += kinds[i] == _MOVABLE
     paths = np.empty((nodes, count, grid, 2))
     sines = np.empty((n_sines, count, grid))
     d_paths = np.empty((nodes, count, grid, 2, width))
