@@ -34,10 +34,12 @@ def _rod(x, i, j):
 
 
 def _reference(topology, x, direction, orientation, angles, d_angles):
-    """Every node's path, the sines and their derivatives from the numpy core, node by node."""
+    """Every node's path, the sines, the rods (crank radius, then each movable node's two) and
+    their derivatives from the numpy core, node by node."""
     count, size = x.shape
     theta = np.broadcast_to(direction[:, None] * angles, (count, np.shape(angles)[-1]))
     paths, d_paths, sines, d_sines = [], [], [], []
+    rods = [_rod(x, topology.kinds.index(MOTOR), -1)]
     with np.errstate(all="ignore"):
         for i, kind in enumerate(topology.kinds):
             col = 2 + 2 * i
@@ -59,6 +61,7 @@ def _reference(topology, x, direction, orientation, angles, d_angles):
             else:
                 p1, p2 = topology.parents[i]
                 (r1, dr1), (r2, dr2) = _rod(x, i, p1), _rod(x, i, p2)
+                rods += [(r1, dr1), (r2, dr2)]
                 path, _, sin = dyad(paths[p1], paths[p2], r1, r2, orientation[:, i, None])
                 d = dyad_derivative(path, paths[p1], paths[p2], r1, r2, d_paths[p1], d_paths[p2], dr1, dr2)
                 sines.append(sin)
@@ -66,7 +69,8 @@ def _reference(topology, x, direction, orientation, angles, d_angles):
                                                             d_paths[p1], d_paths[p2], dr1, dr2))
             paths.append(path)
             d_paths.append(d)
-    return np.stack(paths), np.stack(sines), np.stack(d_paths), np.stack(d_sines)
+    lengths = np.concatenate([r for r, _ in rods], axis=1), np.concatenate([d for _, d in rods], axis=1)
+    return np.stack(paths), np.stack(sines), lengths, np.stack(d_paths), np.stack(d_sines)
 
 
 def _cases(size, seed):
@@ -103,16 +107,17 @@ def test_the_kernel_is_the_core(size, timing):
         else:
             angles = rng.uniform(0.0, 2 * np.pi, size=(len(x), grid))
             d_angles = rng.normal(size=(len(x), grid, x.shape[1]))
-        paths, sines, d_paths, d_sines = _reference(topology, x, direction, orientation, angles, d_angles)
+        paths, sines, (lengths, d_lengths), d_paths, d_sines = _reference(topology, x, direction, orientation,
+                                                                          angles, d_angles)
         assembles.append(np.isfinite(paths).all(axis=(0, 2, 3)))
         plain = kinematics(topology, x, direction, orientation, angles, False, False, d_angles)
-        assert plain.d_paths is None and plain.d_sines is None
-        _close(plain.paths, paths)
-        _close(plain.sines, sines)
+        assert plain.d_paths is None and plain.d_sines is None and plain.d_lengths is None
+        for actual, expected in ((plain.paths, paths), (plain.sines, sines), (plain.lengths, lengths)):
+            _close(actual, expected)
         full = kinematics(topology, x, direction, orientation, angles, True, True, d_angles)
-        _close(full.paths, paths)
-        _close(full.d_paths, d_paths)
-        _close(full.d_sines, d_sines)
+        for actual, expected in ((full.paths, paths), (full.d_paths, d_paths), (full.d_sines, d_sines),
+                                 (full.lengths, lengths), (full.d_lengths, d_lengths)):
+            _close(actual, expected)
         assert kinematics(topology, x, direction, orientation, angles, True, False, d_angles).d_sines is None
     assembles = np.concatenate(assembles)
     assert assembles.any() and not assembles.all()

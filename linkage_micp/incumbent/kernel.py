@@ -52,13 +52,17 @@ _ORIGIN = (0.0, 0.0)
 class Kinematics:
     """The kernel's output for ``B`` parameter vectors on ``G`` crank angles, stacked by node:
     ``paths`` ``(K, B, G, 2)`` (a fixed node repeated over the grid), ``sines`` ``(M, B, G)`` of
-    the ``M`` movable nodes in node order, and their derivatives ``d_paths`` ``(K, B, G, 2, P)``
-    and ``d_sines`` ``(M, B, G, P)`` (None when not asked for)."""
+    the ``M`` movable nodes in node order, ``lengths`` ``(B, 1 + 2M)`` the crank radius, then
+    both rods of every movable node in node order (:class:`~linkage_micp.incumbent.FitView`'s),
+    and their derivatives ``d_paths`` ``(K, B, G, 2, P)``, ``d_sines`` ``(M, B, G, P)`` and
+    ``d_lengths`` ``(B, 1 + 2M, P)`` (None when not asked for)."""
 
     paths: np.ndarray
     sines: np.ndarray
+    lengths: np.ndarray
     d_paths: np.ndarray | None
     d_sines: np.ndarray | None
+    d_lengths: np.ndarray | None
 
 
 @lru_cache(maxsize=4096)
@@ -88,10 +92,10 @@ def kinematics(topology: Topology, x: np.ndarray, direction: np.ndarray, orienta
     free = d_angles is not None and jacobian
     d_angles = np.ascontiguousarray(d_angles, dtype=np.float64) if free else np.empty((0, 0, 0))
     _check_shapes(len(kinds), x, direction, orientation, angles, d_angles if free else None)
-    paths, sines, d_paths, d_sines = _forward(kinds, parents, x, direction, orientation, angles, d_angles, free,
-                                              jacobian, sine_derivative)
-    return Kinematics(paths, sines, d_paths if jacobian else None,
-                      d_sines if jacobian and sine_derivative else None)
+    paths, sines, lengths, d_paths, d_sines, d_lengths = _forward(kinds, parents, x, direction, orientation, angles,
+                                                                  d_angles, free, jacobian, sine_derivative)
+    return Kinematics(paths, sines, lengths, d_paths if jacobian else None, d_sines if sine_derivative else None,
+                      d_lengths if jacobian else None)
 
 
 def _check_shapes(nodes: int, x: np.ndarray, direction: np.ndarray, orientation: np.ndarray, angles: np.ndarray,
@@ -115,24 +119,32 @@ def _check_shapes(nodes: int, x: np.ndarray, direction: np.ndarray, orientation:
 
 
 @njit(cache=True, error_model="numpy")
-def _rods(kinds, parents, x, b, lengths, d_lengths, jacobian):
-    """Rod lengths ``lengths[i, j] = |N_i - N_pj|`` of the pose of row ``b`` and, with
-    ``jacobian``, their gradients ``d_lengths[i, j]`` ``(P,)``: the unit vector ``+-(N_i - N_p) /
-    |N_i - N_p|`` at both nodes' columns (core ``rod``)."""
+def _rod(x, b, a, c, slot, lengths, d_lengths, jacobian):
+    """The rod ``lengths[slot] = |N - M|`` between the pose columns ``a`` and ``c`` of row ``b``
+    and, with ``jacobian``, its gradient ``d_lengths[slot]`` ``(P,)``: the unit vector
+    ``+-(N - M) / |N - M|`` at both points' columns (core ``rod``)."""
+    vx, vy = x[b, a] - x[b, c], x[b, a + 1] - x[b, c + 1]
+    length = math.hypot(vx, vy)
+    lengths[slot] = length
+    if jacobian:
+        d_lengths[slot, :] = 0.0
+        d_lengths[slot, a] += vx / length
+        d_lengths[slot, a + 1] += vy / length
+        d_lengths[slot, c] -= vx / length
+        d_lengths[slot, c + 1] -= vy / length
+
+
+@njit(cache=True, error_model="numpy")
+def _rods(kinds, parents, movable, x, b, lengths, d_lengths, jacobian):
+    """Every rod of the pose of row ``b`` (:class:`Kinematics`' ``lengths``: the crank radius
+    ``|N_m - c|``, then both rods ``|N_i - N_pj|`` of each movable node in node order) and, with
+    ``jacobian``, their gradients."""
     for i in range(len(kinds)):
-        if kinds[i] != _MOVABLE:
-            continue
-        for j in range(2):
-            a, c = 2 + 2 * i, 2 + 2 * parents[i, j]
-            vx, vy = x[b, a] - x[b, c], x[b, a + 1] - x[b, c + 1]
-            length = math.hypot(vx, vy)
-            lengths[i, j] = length
-            if jacobian:
-                d_lengths[i, j, :] = 0.0
-                d_lengths[i, j, a] += vx / length
-                d_lengths[i, j, a + 1] += vy / length
-                d_lengths[i, j, c] -= vx / length
-                d_lengths[i, j, c + 1] -= vy / length
+        if kinds[i] == _MOTOR:
+            _rod(x, b, 2 + 2 * i, 0, 0, lengths, d_lengths, jacobian)
+        elif kinds[i] == _MOVABLE:
+            for j in range(2):
+                _rod(x, b, 2 + 2 * i, 2 + 2 * parents[i, j], 1 + 2 * movable[i] + j, lengths, d_lengths, jacobian)
 
 
 @njit(cache=True, error_model="numpy")
@@ -220,11 +232,12 @@ def _forward(kinds, parents, x, direction, orientation, angles, d_angles, free, 
     sines = np.empty((n_sines, count, grid))
     d_paths = np.empty((nodes, count, grid, 2, width))
     d_sines = np.empty((n_sines, count, grid, width if sine_derivative else 0))
-    lengths = np.empty((nodes, 2))
-    d_lengths = np.empty((nodes, 2, width))
+    lengths = np.empty((count, 1 + 2 * n_sines))
+    d_lengths = np.empty((count, 1 + 2 * n_sines, width))
     d_theta = np.empty(width)
     for b in range(count):
-        _rods(kinds, parents, x, b, lengths, d_lengths, jacobian)
+        rods, d_rods = lengths[b], d_lengths[b]
+        _rods(kinds, parents, movable, x, b, rods, d_rods, jacobian)
         for g in range(grid):
             theta = direction[b] * angles[b if angles.shape[0] > 1 else 0, g]
             if free:
@@ -242,14 +255,14 @@ def _forward(kinds, parents, x, direction, orientation, angles, d_angles, free, 
                         d_path[0, col] = d_path[1, col + 1] = 1.0
                 else:
                     q1, q2, m = parents[i, 0], parents[i, 1], movable[i]
-                    r1, r2 = lengths[i, 0], lengths[i, 1]
+                    r1, r2, d_r1, d_r2 = rods[1 + 2 * m], rods[2 + 2 * m], d_rods[1 + 2 * m], d_rods[2 + 2 * m]
                     sine = _dyad(paths[q1, b, g], paths[q2, b, g], r1, r2, orientation[b, i], path)
                     sines[m, b, g] = sine
                     if jacobian:
                         _dyad_derivative(path, paths[q1, b, g], paths[q2, b, g], r1, r2, d_paths[q1, b, g],
-                                         d_paths[q2, b, g], d_lengths[i, 0], d_lengths[i, 1], d_path)
+                                         d_paths[q2, b, g], d_r1, d_r2, d_path)
                     if sine_derivative:
                         _sine_derivative(path, paths[q1, b, g], paths[q2, b, g], r1, r2, sine, d_path,
-                                         d_paths[q1, b, g], d_paths[q2, b, g], d_lengths[i, 0], d_lengths[i, 1],
+                                         d_paths[q1, b, g], d_paths[q2, b, g], d_r1, d_r2,
                                          d_sines[m, b, g])
-    return paths, sines, d_paths, d_sines
+    return paths, sines, lengths, d_paths, d_sines, d_lengths

@@ -21,13 +21,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..kinematics import rod
-from ..linkage import FIXED, MOTOR, MOVABLE
+from ..linkage import FIXED
 from ..topology import Topology
 from .angles import grid_angles
 from .kernel import Kinematics, kinematics
 
-__all__ = ["Penalty", "FitView", "Problem", "rod_length", "forward", "view", "residuals"]
+__all__ = ["Penalty", "FitView", "Problem", "forward", "view", "residuals"]
 
 Penalty = Callable[["FitView"], tuple[np.ndarray, "np.ndarray | None"]]
 """A design constraint's penalty on a fit: ``penalty(view)`` returns residuals ``(B, m)``, zero
@@ -102,19 +101,6 @@ class Problem:
         return angles, d
 
 
-def rod_length(x: np.ndarray, i: int, j: int, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """Distance ``(B,)`` between nodes ``i`` and ``j`` in the poses ``x`` (``j = -1``: the crank
-    centre) and, with ``jacobian``, its derivative ``(B, P)``: ``+-(N_i - N_j) / |N_i - N_j|``."""
-    a, b = 2 + 2 * i, 2 + 2 * j
-    length, unit = rod(x[:, a:a + 2], x[:, b:b + 2])
-    if not jacobian:
-        return length, None
-    d = np.zeros_like(x)
-    d[:, a:a + 2] += unit
-    d[:, b:b + 2] -= unit
-    return length, d
-
-
 def forward(problem: Problem, x: np.ndarray, direction: np.ndarray, orientation: np.ndarray,
             angles: np.ndarray, jacobian: bool, d_angles: np.ndarray | None = None
             ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
@@ -151,20 +137,18 @@ def _lists(topology: Topology, k: Kinematics) -> tuple[list[np.ndarray], list[np
     return list(k.paths), list(k.sines), d_paths, [] if k.d_sines is None else list(k.d_sines)
 
 
-def view(topology: Topology, x: np.ndarray, paths: list[np.ndarray], d_paths: list[np.ndarray],
-         jacobian: bool) -> FitView:
-    """The :class:`FitView` of the poses ``x`` and their paths from :func:`forward`."""
-    lengths = [rod_length(x, topology.kinds.index(MOTOR), -1, jacobian)]
-    lengths += [rod_length(x, i, p, jacobian) for i in range(topology.size) if topology.kinds[i] == MOVABLE
-                for p in topology.parents[i]]
+def view(topology: Topology, x: np.ndarray, k: Kinematics) -> FitView:
+    """The :class:`FitView` of the poses ``x`` and their kinematics ``k`` (:func:`_kinematics`;
+    with the Jacobian when ``k`` has its derivatives)."""
+    jacobian = k.d_paths is not None
+    paths, _, d_paths, _ = _lists(topology, k)
     paths = [p[:, :1] if kind == FIXED else p for p, kind in zip(paths, topology.kinds)]
     d_centre = None
     if jacobian:
         d_centre = np.zeros((len(x), 2, x.shape[1]))
         d_centre[:, 0, 0] = d_centre[:, 1, 1] = 1.0
-    return FitView(topology, x[:, :2], paths, np.stack([v for v, _ in lengths], axis=1), jacobian, d_centre,
-                   d_paths if jacobian else None,
-                   np.stack([d for _, d in lengths], axis=1) if jacobian else None)
+    return FitView(topology, x[:, :2], paths, k.lengths, jacobian, d_centre, d_paths if jacobian else None,
+                   k.d_lengths)
 
 
 @np.errstate(all="ignore")
@@ -185,8 +169,7 @@ def residuals(problem: Problem, x: np.ndarray, direction: np.ndarray, orientatio
     parts = [(k.paths[ee][:, grid] - problem.target).reshape(count, -1)]
     d_parts = [k.d_paths[ee][:, grid].reshape(count, -1, x.shape[1])] if jacobian else []
     if problem.penalties:
-        paths, _, d_paths, _ = _lists(problem.topology, k)
-        seen = view(problem.topology, x, paths, d_paths, jacobian)
+        seen = view(problem.topology, x, k)
         for penalty in problem.penalties:
             value, d_value = penalty(seen)
             parts.append(problem.penalty_weight * value)
