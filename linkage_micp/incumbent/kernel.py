@@ -20,9 +20,12 @@ numpy's per-call overhead, not arithmetic, was most of a fit's time. Parameters 
 are :mod:`~linkage_micp.incumbent.problem`'s: the crank centre, then each node's position at
 crank angle 0 (the gap logits, if any, after them only enter through ``d_angles``).
 
-The compiled code is cached next to this module (``__pycache__``) on first use; numba keys the
-cache on this file only, so after a change of ``signed_area`` in the core delete the cache files
-(``__pycache__/kernel.*.nbi``/``.nbc``).
+The compiled code is cached on first use next to this module (``__pycache__``; numba's user
+cache directory where that is not writable, ``NUMBA_CACHE_DIR`` where set): compiling takes
+about 5.5 s once (2 cores under load 3), a later process loads it in about 0.6 s, most of which
+is numba's own start-up; processes compiling at once (Dask workers) are safe (tested). Numba
+keys the cache on this file only, so after a change of ``signed_area`` in the core delete the
+cache files (``__pycache__/kernel.*.nbi``/``.nbc``).
 """
 
 from __future__ import annotations
@@ -206,21 +209,24 @@ def _dyad_derivative(node, p1, p2, r1, r2, d_p1, d_p2, d_r1, d_r2, d_node):
 def _sine_derivative(node, p1, p2, r1, r2, sine, d_node, d_p1, d_p2, d_r1, d_r2, d_sine):
     """The transmission sine's derivative ``d_sine`` ``(P,)`` (core
     ``transmission_sine_derivative``): ``d cross(N - P1, N - P2) / (r1 r2) - sine (dr1 / r1 +
-    dr2 / r2)``, the cross product's derivative ``cross(dv1, v2) + cross(v1, dv2)``."""
+    dr2 / r2)``, the cross product's derivative ``cross(dv1, v2) + cross(v1, dv2)`` summed in the
+    core's order, ``((dv1x v2y - dv1y v2x) + v1x dv2y) - v1y dv2x``, so that the fits are the
+    numpy core's bit for bit (``v1y * -dv2x`` is ``-(v1y dv2x)`` exactly)."""
     v1 = (node[0] - p1[0], node[1] - p1[1])
     v2 = (node[0] - p2[0], node[1] - p2[1])
     for p in range(d_sine.shape[0]):
         dv1 = (d_node[0, p] - d_p1[0, p], d_node[1, p] - d_p1[1, p])
         dv2 = (d_node[0, p] - d_p2[0, p], d_node[1, p] - d_p2[1, p])
-        d_det = _area(dv1, v2, _ORIGIN) + v1[0] * dv2[1] + v1[1] * -dv2[0]   # the core's order of sums
+        d_det = _area(dv1, v2, _ORIGIN) + v1[0] * dv2[1] + v1[1] * -dv2[0]
         d_sine[p] = d_det / (r1 * r2) - sine * (d_r1[p] / r1 + d_r2[p] / r2)
 
 
 @njit(cache=True, error_model="numpy")
 def _forward(kinds, parents, x, direction, orientation, angles, d_angles, free, jacobian, sine_derivative):
     """The kernel: every row ``b``, grid angle ``g`` and node in order (parents before children),
-    at the angles ``angles`` ``(B, G)`` (or ``(1, G)``, the same for every row), into freshly allocated ``paths``, ``sines``, ``d_paths``, ``d_sines`` (:class:`Kinematics`;
-    the derivatives have a last axis of length 0 without ``jacobian``)."""
+    at the angles ``angles`` ``(B, G)`` (or ``(1, G)``, the same for every row), into freshly
+    allocated ``paths``, ``sines``, ``lengths`` and their derivatives (:class:`Kinematics`; the
+    derivatives have a last axis of length 0 when not asked for)."""
     count, grid, nodes, size = x.shape[0], angles.shape[1], len(kinds), x.shape[1]
     width = size if jacobian else 0
     movable = np.empty(nodes, dtype=np.int64)
