@@ -111,8 +111,13 @@ def test_the_patterns_leave_other_products(line):
     assert cross_products(line) == []
 
 
+COMPILED_CORE = "incumbent/kernel.py"
+"""The core's formulas compiled (numba) for the fits, the one place allowed to write them again:
+``tests/test_kernel.py`` checks it against the core on random linkages of 3 to 8 nodes."""
+
+
 def test_cross_products_only_in_the_kinematics_core():
     assert cross_products((PACKAGE / CORE).read_text()), "the core writes cross() itself"
-    found = [f"linkage_micp/{m}:{n}" for m in modules() if m != CORE
+    found = [f"linkage_micp/{m}:{n}" for m in modules() if m not in (CORE, COMPILED_CORE)
              for n in cross_products((PACKAGE / m).read_text())]
     assert not found, f"a mechanism formula outside {CORE} (call kinematics.core instead): {found}"

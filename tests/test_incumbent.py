@@ -202,7 +202,6 @@ def test_alignment_scores_match_the_direct_sums():
 
 def test_pinned_centre_recovers_a_hidden_four_bar_exactly():
     from linkage_micp.constraints import FixedCentre
-from linkage_micp.enumeration import topologies_up_to
 
     target, truth = unit_target(four_bar())
     topology = canonical_form(Topology.of(four_bar()))

@@ -211,13 +211,13 @@ def _sine_derivative(node, p1, p2, r1, r2, sine, d_node, d_p1, d_p2, d_r1, d_r2,
     ``transmission_sine_derivative``): ``d cross(N - P1, N - P2) / (r1 r2) - sine (dr1 / r1 +
     dr2 / r2)``, the cross product's derivative ``cross(dv1, v2) + cross(v1, dv2)`` summed in the
     core's order, ``((dv1x v2y - dv1y v2x) + v1x dv2y) - v1y dv2x``, so that the fits are the
-    numpy core's bit for bit (``v1y * -dv2x`` is ``-(v1y dv2x)`` exactly)."""
+    numpy core's bit for bit (a second ``_area`` call would sum in another order)."""
     v1 = (node[0] - p1[0], node[1] - p1[1])
     v2 = (node[0] - p2[0], node[1] - p2[1])
     for p in range(d_sine.shape[0]):
         dv1 = (d_node[0, p] - d_p1[0, p], d_node[1, p] - d_p1[1, p])
         dv2 = (d_node[0, p] - d_p2[0, p], d_node[1, p] - d_p2[1, p])
-        d_det = _area(dv1, v2, _ORIGIN) + v1[0] * dv2[1] + v1[1] * -dv2[0]
+        d_det = _area(dv1, v2, _ORIGIN) + v1[0] * dv2[1] - v1[1] * dv2[0]
         d_sine[p] = d_det / (r1 * r2) - sine * (d_r1[p] / r1 + d_r2[p] / r2)
 
 
