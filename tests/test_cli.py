@@ -307,3 +307,31 @@ def test_synth_hands_its_runner_options_to_synthesize(tmp_path, monkeypatch, ext
     with pytest.raises(Stop):
         main(["synth", str(target), "--max-nodes", "4", "--no-micp", "--out", str(tmp_path / "out"), *extra])
     assert seen == expected
+
+
+@pytest.mark.parametrize("limit", [20.0, 300.0])
+def test_synth_time_limit_is_the_whole_commands(tmp_path, monkeypatch, limit):
+    """--time-limit bounds the command: the synthesis gets what is left after reading the input,
+    less the reserve for writing its files (5 % of the limit, at most 3 s)."""
+    import time
+
+    import linkage_micp.synthesis as synthesis
+    from linkage_micp.cli.common import synthesis_time
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def record(target, **keywords):
+        seen["time_limit"] = keywords["time_limit"]
+        raise Stop
+
+    monkeypatch.setattr(synthesis, "synthesize", record)
+    target = save_target(tmp_path / "t.csv", simulate(Linkage.from_dict(copy.deepcopy(FORMAT_EXAMPLE)), 8)
+                         .end_effector_path)
+    with pytest.raises(Stop):
+        main(["synth", str(target), "--max-nodes", "4", "--no-micp", "--out", str(tmp_path / "out"),
+              "--time-limit", f"{limit:g}"])
+    assert 0.1 * limit <= seen["time_limit"] <= limit - min(3.0, 0.05 * limit)
+    assert synthesis_time(limit, time.perf_counter() - 2 * limit) == pytest.approx(0.1 * limit)   # late: a tenth

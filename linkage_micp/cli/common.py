@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,9 +19,23 @@ if TYPE_CHECKING:
 
 __all__ = ["PROG", "Subcommand", "SUBCOMMANDS", "subcommand", "integer", "number", "figure_path", "gif_path",
            "writable_file", "add_linkage", "add_timing", "closed_path", "add_runner_arguments", "runner_keywords",
-           "runner_of"]
+           "runner_of", "WRITE_RESERVE", "synthesis_time"]
 
 PROG = "linkage-micp"
+
+WRITE_RESERVE = (0.05, 3.0)
+"""Seconds a ``--time-limit`` keeps for writing a synthesis's files: this share of the limit, at
+most this many (a figure and a 72-frame GIF written at once take 1.5-2 s on a quiet core)."""
+
+
+def synthesis_time(limit: float, started: float) -> float:
+    """The seconds a synthesis gets of a command's ``--time-limit`` ``limit``: what is left since
+    the command ``started`` (``time.perf_counter()``; :func:`~linkage_micp.cli.main` records it
+    as ``args.started``), less :data:`WRITE_RESERVE`, so that the whole command (reading, search,
+    files) ends within about ``limit`` (the synthesis gets at least a tenth of it)."""
+    share, most = WRITE_RESERVE
+    left = limit - (time.perf_counter() - started) - min(most, share * limit)
+    return max(0.1 * limit, left)
 
 
 @dataclass(frozen=True)

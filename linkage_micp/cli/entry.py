@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 
 from ..errors import LinkageMicpError
@@ -35,12 +36,15 @@ def _one_line(exc: BaseException) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``linkage-micp`` on ``argv`` (default ``sys.argv[1:]``); return the exit code."""
+    """Run ``linkage-micp`` on ``argv`` (default ``sys.argv[1:]``); return the exit code. The
+    command's clock starts here (``args.started``: a ``synth --time-limit`` counts from it)."""
+    started = time.perf_counter()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse has printed the usage error (or --help)
         return exc.code if isinstance(exc.code, int) else 2
+    args.started = started
     with SIGNALS.installed() as signals:
         try:
             code = args.run(args)

@@ -12,7 +12,8 @@ from ..errors import OptionsError, SolverUnavailableError
 from ..outputs import reserve
 from ..target import load_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
-from .common import PROG, add_runner_arguments, add_timing, closed_path, integer, number, runner_keywords, subcommand
+from .common import (PROG, add_runner_arguments, add_timing, closed_path, integer, number, runner_keywords, subcommand,
+                     synthesis_time)
 from .signals import SIGNALS, signal_exit
 
 # -- synth -------------------------------------------------------------------------------------
@@ -24,7 +25,8 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
                         help="breakpoints of the MICP's square bounds, >= 2 (default 9)")
     parser.add_argument("--solver", choices=("highs", "scip", "gurobi"), default="highs")
     parser.add_argument("--time-limit", type=number(positive=True), default=50.0, metavar="SECONDS",
-                        help="wall-clock limit of the synthesis (default 50; writing the files adds a few seconds)")
+                        help="wall-clock limit of the whole command, start-up and writing the files included "
+                             "(default 50; the synthesis gets what is left, less 5 %% of it, at most 3 s, for the files)")
     parser.add_argument("--min-angle", type=number(0.0, 90.0), default=math.degrees(DEFAULT_MIN_TRANSMISSION_ANGLE),
                         metavar="DEG", help="smallest transmission angle over the whole cycle, "
                                             "in [0, 90) degrees (default 5)")
@@ -143,7 +145,7 @@ def _synth(args: argparse.Namespace) -> int:
     with reserve(args.out):
         with StageProgress(args.time_limit, quiet=args.quiet) as progress:
             result = synthesize(target, max_nodes=args.max_nodes, pieces=args.pieces, solver=args.solver,
-                                time_limit=args.time_limit, min_transmission_angle=math.radians(args.min_angle),
+                                time_limit=synthesis_time(args.time_limit, args.started), min_transmission_angle=math.radians(args.min_angle),
                                 seed=args.seed, micp=not args.no_micp, constraints=constraints,
                                 solutions=args.solutions, samples=args.samples, timing=args.timing, closed=closed,
                                 exact_rms_rel=args.exact_rms_rel, **_class_keywords(args),
