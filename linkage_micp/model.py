@@ -73,6 +73,7 @@ from linkage_micp.blocks.rotation import CrankRotation
 from linkage_micp.blocks.sectors import SectorCone, guaranteed_angle_range
 from linkage_micp.blocks.state import NodeState
 from linkage_micp.errors import BudgetExceeded, OptionsError
+from linkage_micp.micp_base import DEFAULT_WEIGHT
 from linkage_micp.target import check_target, normalize
 from linkage_micp.timing import check_timing
 from linkage_micp.topology import Topology
@@ -208,7 +209,7 @@ class MICPOptions:
     min_length: float = field(default=0.1, metadata=_number())
     sectors: int = field(default=8, metadata=_integer(3))
     sector_epsilon: float = 0.0
-    weight: float = field(default=1e-4, metadata=_number())
+    weight: float = field(default=DEFAULT_WEIGHT, metadata=_number())
     sos: str = field(default="log", metadata=_one_of(("log", "native")))
     quadratic: str = field(default="outer", metadata=_one_of(("conic", "outer")))
     tangent_cuts: int = field(default=65, metadata=_integer(2))

@@ -20,7 +20,6 @@ Example::
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import math
 import pickle
@@ -40,12 +39,10 @@ from pyomo.core.base.var import VarData
 from pyomo.core.expr.visitor import polynomial_degree
 from pyomo.repn.plugins.lp_writer import LPWriter
 
-from linkage_micp.errors import OptionsError, SolverUnavailableError
+from linkage_micp.errors import OptionsError
+from linkage_micp.micp_base import SOLVER_MODULES, SOLVERS, check_available
 
 __all__ = ["SOLVERS", "SOLVER_MODULES", "STATUSES", "DEFAULT_THREADS", "SolveResult", "solve", "check_available"]
-
-SOLVERS = ("highs", "scip", "gurobi")
-"""Solver names accepted by :func:`solve`."""
 
 DEFAULT_THREADS = 1
 """Threads used when ``threads=None``. On two test MILPs solved to optimality (a 100 x 20
@@ -55,8 +52,6 @@ multidimensional knapsack, a 3 x 20 market split) HiGHS took 2.8-4.4 s with one 
 STATUSES = ("optimal", "time_limit", "stalled", "no_incumbent", "infeasible", "unbounded", "error")
 """Values of :attr:`SolveResult.status`."""
 
-SOLVER_MODULES = {"highs": "highspy", "scip": "pyscipopt", "gurobi": "gurobipy"}
-"""The Python package each solver needs (:func:`check_available`)."""
 _WORKER = Path(__file__).with_name("solvers") / "__main__.py"
 _LOG_TAIL = 40
 _EXIT_SECONDS = 5.0
@@ -158,30 +153,6 @@ def _check_options(solver: str, time_limit: float, mip_gap: float, threads: int 
         raise OptionsError(f"threads={threads!r} must be a positive integer or None")
     if not (isinstance(log, bool) or callable(log)):
         raise OptionsError(f"log={log!r} must be True, False or a callable taking one line")
-
-
-def check_available(solver: str) -> None:
-    """Raise SolverUnavailableError if ``solver`` cannot be imported (or, for Gurobi, licensed):
-    the one check of solver availability, used by :func:`solve`, ``synthesize`` and the CLI."""
-    module = SOLVER_MODULES[solver]
-    if importlib.util.find_spec(module) is None:
-        raise SolverUnavailableError(
-            f"solver={solver!r} needs the Python package {module!r}, which is not installed; "
-            f"install it or choose another of {SOLVERS}"
-        )
-    if solver == "gurobi":
-        import gurobipy
-
-        try:
-            env = gurobipy.Env(empty=True)
-            env.setParam("OutputFlag", 0)
-            env.start()
-            env.dispose()
-        except gurobipy.GurobiError as exc:
-            raise SolverUnavailableError(
-                f"gurobipy is installed but has no usable licence ({exc}); "
-                "use solver='highs' or solver='scip'"
-            ) from exc
 
 
 def _check_linear(model: pyo.ConcreteModel) -> None:

@@ -98,7 +98,11 @@ def _class_keywords(args: argparse.Namespace) -> dict:
 
 
 def _design_constraints(args: argparse.Namespace) -> list:
-    """The design constraints named on the command line (linkage_micp.constraints)."""
+    """The design constraints named on the command line (linkage_micp.constraints, which imports
+    Pyomo: only when one is named)."""
+    named = (args.fix_center, args.region, args.min_rod, args.max_rod, args.nodes, args.rods)
+    if all(value is None for value in named) and not args.fix_pivot and not args.forbid:
+        return []
     from ..constraints import BoundedRegion, FixedCentre, FixedPivot, ForbiddenRegion, RodLengthLimits, SizeLimits
 
     out: list = []
@@ -117,7 +121,7 @@ def _design_constraints(args: argparse.Namespace) -> list:
 
 def _solver_ready(args: argparse.Namespace) -> None:
     """An OptionsError in CLI terms, before any search, when ``--solver`` cannot run."""
-    from ..solve import SOLVER_MODULES, check_available
+    from ..micp_base import SOLVER_MODULES, check_available
 
     if args.no_micp:
         return

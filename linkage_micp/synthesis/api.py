@@ -178,7 +178,7 @@ def _after_incumbents(run: Run) -> None:
 def _check_solver(solver: str) -> None:
     """A clear error now, not after the incumbent stage, when the solver is missing
     (:mod:`linkage_micp.solve`'s check, with the way round it)."""
-    from ..solve import check_available
+    from ..micp_base import check_available
 
     try:
         check_available(solver)

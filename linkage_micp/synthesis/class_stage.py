@@ -5,7 +5,7 @@ Contract: :func:`class_bounds` bounds, for every node count ``n`` from 3 to :dat
 ``w n`` by more than ``tolerance``; nothing without one), the error of every ``n``-node linkage of the MICP's class
 (:func:`~linkage_micp.bounds.class_bound` over the topologies of ``n`` nodes, with the box and
 minimum rod length the MICP is sized with,
-:func:`~linkage_micp.synthesis.micp_stage.sized_options`, and the MICP's angle bound
+:func:`~linkage_micp.synthesis.micp_stage.sized_class`, and the MICP's angle bound
 ``|sin| >= sin(2 pi / M)``), each with cutoff ``best - w n``: no more than the answer needs.
 Their union is recorded on the run (:attr:`~linkage_micp.synthesis.run.Run.class_bound`); it
 bounds the objective below (:meth:`~linkage_micp.bounds.ClassBound.objective_bound`) and becomes
@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 from ..enumeration import enumerate_topologies
-from .micp_stage import sized_options
+from .micp_stage import sized_class
 from .run import Run
 
 __all__ = ["class_bounds", "class_sizes", "CLASS_NODES", "CLASS_SHARE"]
@@ -72,7 +72,7 @@ def class_bounds(run: Run) -> None:
     sizes, seconds, boxes = class_sizes(run), _seconds(run), run.settings.options.class_boxes
     if not sizes or seconds <= 0 or boxes == 0:
         return
-    options = sized_options(run)
+    options = sized_class(run)
     best, weight = run.best(), run.settings.options.weight
     stop = run.elapsed() + seconds
     parts = []

@@ -90,7 +90,10 @@ def explain_infeasibility(run: Run, options: MICPOptions) -> None:
 def no_topology_conflict(run: Run) -> tuple[tuple[DesignConstraint, ...], bool] | None:
     """When no topology of at most ``max_nodes`` nodes is admitted by the design constraints
     (:meth:`~linkage_micp.constraints.DesignConstraint.admits`), an irreducible set of them that
-    admits none (a :func:`deletion_filter`, exact here since ``admits`` is); else None."""
+    admits none (a :func:`deletion_filter`, exact here since ``admits`` is); else None (at once
+    without constraints: every topology is admitted)."""
+    if not run.constraints:
+        return None
     from ..constraints import admits
     from ..enumeration import topologies_up_to
 

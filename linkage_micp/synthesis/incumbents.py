@@ -74,14 +74,19 @@ def _refiner(run: Run, constraints: Sequence[DesignConstraint], margin: float = 
              ) -> Callable[[Linkage, np.ndarray], Any]:
     """Exact refinement with the run's minimum angle (plus margin) and ``constraints`` (regions
     tightened by ``margin``, user units), never running Ipopt past the run's time limit nor
-    ``deadline`` (``time.perf_counter()``: the incumbent stage's end for its own hook)."""
-    from ..constraints import refine_extra
-    from ..refine import DEFAULT_REFINE_IPOPT_OPTIONS, refine
+    ``deadline`` (``time.perf_counter()``: the incumbent stage's end for its own hook).
+    Refinement (Pyomo, Ipopt) is imported at the first refinement: a run whose answer is exact
+    at once never refines and never imports Pyomo."""
+    extra = None
+    if constraints:
+        from ..constraints import refine_extra
 
-    extra = refine_extra(constraints, margin) if constraints else None
+        extra = refine_extra(constraints, margin)
 
     def within_time(linkage: Linkage, target: np.ndarray) -> Any:
         """One refinement, its Ipopt time capped by what is left of the run's time limit."""
+        from ..refine import DEFAULT_REFINE_IPOPT_OPTIONS, refine
+
         seconds = max(1.0, min(float(DEFAULT_REFINE_IPOPT_OPTIONS["max_cpu_time"]), run.remaining(),
                                deadline - time.perf_counter()))
         return refine(linkage, target, min_transmission_angle=run.settings.min_transmission_angle + REFINE_MARGIN,
@@ -169,11 +174,10 @@ def _search(run: Run, budget: float, seed: int, label: str, *, leaders: Sequence
     the run's work budget, from ``seed``, on the topologies the design constraints admit (and,
     when given, only ``leaders``), with ``n_starts`` starts per crank direction in its first
     round (None: the engine's default); its time goes to the ``"incumbent"`` stage."""
-    from ..constraints import admits
     from ..incumbent import find_incumbents
 
     start = time.perf_counter()
-    admit = functools.partial(admits, run.constraints)
+    admit = _admission(run)
     chosen = admit if leaders is None else functools.partial(_among, tuple(leaders), admit)
     extra = {} if n_starts is None else {"n_starts": n_starts}
     options = run.settings.options
@@ -189,9 +193,20 @@ def _search(run: Run, budget: float, seed: int, label: str, *, leaders: Sequence
     return found
 
 
-def _among(leaders: tuple[Topology, ...], admit: Callable[[Topology], bool], topology: Topology) -> bool:
-    """``topology`` is one of ``leaders`` and ``admit`` admits it."""
-    return topology in leaders and admit(topology)
+def _admission(run: Run) -> Callable[[Topology], bool] | None:
+    """The topologies the run's design constraints admit
+    (:func:`~linkage_micp.constraints.admits`), or None (all) without constraints: then the
+    constraints package, which imports Pyomo, is not needed."""
+    if not run.constraints:
+        return None
+    from ..constraints import admits
+
+    return functools.partial(admits, run.constraints)
+
+
+def _among(leaders: tuple[Topology, ...], admit: Callable[[Topology], bool] | None, topology: Topology) -> bool:
+    """``topology`` is one of ``leaders`` and ``admit`` (None: every topology) admits it."""
+    return topology in leaders and (admit is None or admit(topology))
 
 
 def _verify_found(run: Run, found: Sequence[Candidate], label: str) -> None:

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 from ..errors import BudgetExceeded, LinkageMicpError
 from ..linkage import Linkage
 from .incumbents import refine_candidate
-from .options import SIZED, size_micp_options
+from .options import SIZED, MICPSize, micp_size, size_micp_options, sized_micp_options
 from .ranking import distinct_valid, topology_form
 from .results import MICPClass, MICPRound
 from .run import Run
@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from ..model import MICPOptions
 
 __all__ = ["micp", "skip_micp", "certified", "micp_options", "started_model", "write_start", "wider", "record_class",
-           "sized_options", "RESERVE", "MICP_STALL", "MICP_LEAST"]
+           "sized_options", "sized_class", "RESERVE", "MICP_STALL", "MICP_LEAST"]
 
 RESERVE = 4.0
 """Seconds kept back from the MICP for extracting, refining and verifying its answer."""
@@ -90,24 +90,36 @@ def write_start(model: Any, constraints: Sequence[DesignConstraint], start: Link
 
 
 def wider(options: MICPOptions, other: MICPOptions) -> MICPOptions:
-    """``options`` with the larger box, the shorter minimum rod and the more sectors of the two:
-    its class contains both classes, so its infeasibility proves theirs."""
-    return dataclasses.replace(options, box=max(options.box, other.box),
-                               min_length=min(options.min_length, other.min_length),
-                               sectors=max(options.sectors, other.sectors))
+    """``options`` with the larger box, the shorter minimum rod and the more sectors of the two
+    (:meth:`~linkage_micp.synthesis.options.MICPSize.wider`): its class contains both classes, so
+    its infeasibility proves theirs."""
+    size = _size_of(options).wider(_size_of(other))
+    return dataclasses.replace(options, box=size.box, min_length=size.min_length, sectors=size.sectors)
 
 
-def sized_options(run: Run) -> MICPOptions:
-    """The MICP's options for this run: sized for the best verified incumbent, or the best
-    assembling candidate without one, and widened for every alternative asked for
-    (:func:`micp_options`, :func:`wider`): the class the MICP and the class bounds
+def _size_of(options: MICPOptions) -> MICPSize:
+    return MICPSize(options.box, options.min_length, options.sectors)
+
+
+def sized_class(run: Run) -> MICPSize:
+    """The size of the MICP's class for this run (Pyomo-free): :func:`micp_size` of the best
+    verified incumbent, or the best assembling candidate without one, widened for every
+    alternative asked for, then the user's ``micp_options`` of box, minimum rod length and
+    sectors: the class the MICP (:func:`sized_options`) and the class bounds
     (:mod:`.class_stage`) state."""
     assembling = [c for c in run.candidates if c.verification.error.assembles]
     sizing = run.best() or min(assembling, key=lambda c: c.objective, default=None)
-    options = micp_options(run, None if sizing is None else sizing.linkage)
+    size = micp_size(run.norm, None if sizing is None else sizing.linkage)
     for alternative in distinct_valid(run.candidates)[1:run.settings.solutions]:   # their starts must fit too
-        options = wider(options, micp_options(run, alternative.linkage))
-    return options
+        size = size.wider(micp_size(run.norm, alternative.linkage))
+    given = run.settings.options.micp_options or {}
+    return dataclasses.replace(size, **{f.name: given[f.name] for f in dataclasses.fields(size) if f.name in given})
+
+
+def sized_options(run: Run) -> MICPOptions:
+    """The MICP's options for this run: those of :func:`sized_class`, with the run's settings
+    (:attr:`SynthesisSettings.micp_overrides`)."""
+    return sized_micp_options(sized_class(run), solver=run.settings.options.solver, **run.settings.micp_overrides)
 
 
 def record_class(model: Any, samples: int) -> MICPClass:

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..enumeration import MAX_ENUMERATED_NODES
 from ..errors import OptionsError
+from ..micp_base import DEFAULT_WEIGHT, SOLVERS
 from ..kinematics import simulate
 from ..target import Normalization, exact_tolerance, timed_samples
 from ..timing import TIMINGS, untimed_samples
@@ -34,7 +35,8 @@ if TYPE_CHECKING:
     from ..linkage import Linkage
     from ..model import MICPOptions
 
-__all__ = ["SynthesisOptions", "SynthesisSettings", "size_micp_options", "check_micp_overrides", "MAX_BOX",
+__all__ = ["SynthesisOptions", "SynthesisSettings", "size_micp_options", "sized_micp_options", "micp_size", "MICPSize",
+           "check_micp_overrides", "MAX_BOX",
            "check_fields", "target_samples", "MAX_SECTORS"]
 
 MAX_SECTORS = 64
@@ -94,8 +96,6 @@ def _maybe(check: Callable[[Any], bool]) -> Callable[[Any], bool]:
 
 
 def _solver(value: Any) -> bool:
-    from ..solve import SOLVERS
-
     return value in SOLVERS
 
 
@@ -257,7 +257,8 @@ class SynthesisSettings:
         check_fields(self)
         object.__setattr__(self, "max_nodes", int(self.max_nodes))
         object.__setattr__(self, "time_limit", float(self.time_limit))
-        if self.micp:   # bad MICP options fail before any search
+        if self.micp and self.options.micp_options:   # bad MICP options fail before any search
+            # (without micp_options the MICP's options are valid by the checks above: no Pyomo import)
             size_micp_options(Normalization(1.0, (0.0, 0.0)), None, solver=self.options.solver,
                               **self.micp_overrides)
 
@@ -274,7 +275,7 @@ class SynthesisSettings:
         from ..incumbent import default_work
 
         resolved = dataclasses.replace(
-            options, weight=_default_weight() if options.weight is None else options.weight,
+            options, weight=DEFAULT_WEIGHT if options.weight is None else options.weight,
             incumbent_work=default_work(keywords["max_nodes"]) if options.incumbent_work is None
             else options.incumbent_work,
             exact_rms_rel=exact_tolerance(points) if options.exact_rms_rel is None else options.exact_rms_rel)
@@ -321,37 +322,61 @@ SIZED = tuple(f.name for cls in (SynthesisSettings, SynthesisOptions) for f in d
 options (``max_nodes``, ``pieces``, ``weight``); ``micp_options`` may not repeat them."""
 
 
-def _default_weight() -> float:
-    from ..model import MICPOptions
+@dataclass(frozen=True)
+class MICPSize:
+    """The numbers that size the MICP's class: the box's half-width and the minimum rod length
+    (normalized units, Eq. MICP) and the sector pairs M (Eq. sectorFinal). Pyomo-free, so the
+    class bounds (:mod:`.class_stage`) state the MICP's class without building its options."""
 
-    return MICPOptions().weight
+    box: float = 1.5
+    min_length: float = 0.1
+    sectors: int = 8
+
+    def wider(self, other: MICPSize) -> MICPSize:
+        """The larger box, the shorter minimum rod and the more sectors of the two: a class that
+        contains both."""
+        return MICPSize(max(self.box, other.box), min(self.min_length, other.min_length),
+                        max(self.sectors, other.sectors))
+
+
+def micp_size(normalization: Normalization, start: Linkage | None) -> MICPSize:
+    """The size :func:`size_micp_options` gives the MICP: box, minimum rod length and sectors (at
+    most :data:`MAX_SECTORS`, Eq. sectorFinal) such that ``start`` (user units, in the frame of
+    ``normalization``) is a feasible point of the model when it reaches no farther than
+    :data:`MAX_BOX`; the defaults without a start."""
+    size = MICPSize()
+    if start is None:
+        return size
+    unit = normalization.linkage_to_unit(start)
+    sim = simulate(unit, 720)
+    reach = float(np.nanmax(np.abs(np.concatenate([sim.positions.reshape(-1, 2), [unit.motor.center]]))))
+    shortest = min([unit.motor.radius] + [length for n in unit.nodes if n.lengths for length in n.lengths])
+    angle = math.asin(min(1.0, max(sim.min_sin_angle, 1e-9)))
+    return MICPSize(box=min(MAX_BOX, max(size.box, math.ceil(reach * 1.05 * 4) / 4)),
+                    min_length=min(size.min_length, 0.9 * shortest),
+                    sectors=int(min(MAX_SECTORS, max(size.sectors, math.ceil(2 * math.pi / angle + 1e-9)))))
 
 
 def size_micp_options(normalization: Normalization, start: Linkage | None, *, max_nodes: int, pieces: int = 9,
                       solver: str = "highs", weight: float | None = None, **overrides: Any) -> MICPOptions:
-    """:class:`~linkage_micp.model.MICPOptions` sized as :func:`synthesize` sizes them: box,
-    minimum rod length and sectors (at most :data:`MAX_SECTORS`, Eq. sectorFinal) such that
-    ``start`` (user units, in the frame of ``normalization``) is a feasible point of the model
-    when it reaches no farther than :data:`MAX_BOX`;
+    """:class:`~linkage_micp.model.MICPOptions` sized as :func:`synthesize` sizes them
+    (:func:`micp_size` of ``start``, :func:`sized_micp_options`)."""
+    return sized_micp_options(micp_size(normalization, start), max_nodes=max_nodes, pieces=pieces, solver=solver,
+                              weight=weight, **overrides)
+
+
+def sized_micp_options(size: MICPSize, *, max_nodes: int, pieces: int = 9, solver: str = "highs",
+                       weight: float | None = None, **overrides: Any) -> MICPOptions:
+    """:class:`~linkage_micp.model.MICPOptions` of the class ``size``:
     log-encoded SOS for HiGHS, native for the other solvers, tangent-cut squares; ``overrides``
     replace any other field (:func:`check_micp_overrides`)."""
     from ..model import MICPOptions
 
     check_micp_overrides(overrides, own=())
-    box, min_length, sectors = 1.5, 0.1, 8
-    if start is not None:
-        unit = normalization.linkage_to_unit(start)
-        sim = simulate(unit, 720)
-        reach = float(np.nanmax(np.abs(np.concatenate([sim.positions.reshape(-1, 2), [unit.motor.center]]))))
-        box = min(MAX_BOX, max(box, math.ceil(reach * 1.05 * 4) / 4))
-        shortest = min([unit.motor.radius] + [length for n in unit.nodes if n.lengths for length in n.lengths])
-        min_length = min(min_length, 0.9 * shortest)
-        angle = math.asin(min(1.0, max(sim.min_sin_angle, 1e-9)))
-        sectors = int(min(MAX_SECTORS, max(sectors, math.ceil(2 * math.pi / angle + 1e-9))))
     # "outer" for every solver: with the sector length relaxation SCIP proved (K, T) = (4, 8) in
     # 24 s with tangent cuts and not in 120 s with true quadratics (measured on these machines).
-    values = dict(max_nodes=max_nodes, pieces=pieces, box=box, min_length=min_length, sectors=sectors,
-                  weight=_default_weight() if weight is None else weight,
+    values = dict(max_nodes=max_nodes, pieces=pieces, box=size.box, min_length=size.min_length, sectors=size.sectors,
+                  weight=DEFAULT_WEIGHT if weight is None else weight,
                   sos="log" if solver == "highs" else "native", quadratic="outer")
     values.update(overrides)
     return MICPOptions(**values)
