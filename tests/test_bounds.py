@@ -161,3 +161,17 @@ def test_cli_bound_writes_bound_json(tmp_path, capsys):
     assert main(["bound", str(target), "--max-nodes", "4", "--min-angle", "95", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "--min-angle" in err[-1] and "error:" in err[-1] and "Traceback" not in "".join(err)
+
+
+def test_without_polishes_a_proof_attempt_is_the_same_search():
+    """Below every error the class attains, the cutoff alone sets the pruning threshold, so
+    ``polish=False`` (the class stage's proof of an exact answer) bounds the same boxes to the
+    same bound, without the least-squares polishes' upper bounds."""
+    points = simulate(compact_five_node(), 6).end_effector_path
+    polished = class_bound(points, FOUR_BAR, min_sin=MIN_SIN, max_boxes=4_000, cutoff=1e-3)
+    plain = class_bound(points, FOUR_BAR, min_sin=MIN_SIN, max_boxes=4_000, cutoff=1e-3, polish=False)
+    assert polished.best_sum_sq > 1e-3     # the class attains nothing below the cutoff
+    assert (plain.lower_bound, plain.boxes, plain.complete) == (polished.lower_bound, polished.boxes,
+                                                                polished.complete)
+    assert [row.lower for row in plain.rows] == [row.lower for row in polished.rows]
+    assert plain.best_sum_sq >= polished.best_sum_sq

@@ -118,7 +118,7 @@ def _run_waves(tasks: list[Task], cutoff: float, runner: Runner | None) -> list[
 def class_bound(target: ArrayLike, topology_or_max_nodes: Topology | Sequence[Topology] | int, *,
                 box: float = 1.5, min_length: float = 0.1, min_sin: float = 0.0, cutoff: float | None = None,
                 time_limit: float | None = None, max_boxes: int | None = None, runner: Runner | None = None,
-                rel_tol: float = REL_TOL, abs_tol: float = ABS_TOL) -> ClassBound:
+                rel_tol: float = REL_TOL, abs_tol: float = ABS_TOL, polish: bool = True) -> ClassBound:
     """A proven lower bound on ``sum_d |E(t_d) - q_d|^2`` (normalized units) over the class of
     the module docstring, for ``target`` ``(T, 2)`` in user units.
 
@@ -129,7 +129,9 @@ def class_bound(target: ArrayLike, topology_or_max_nodes: Topology | Sequence[To
     budget, split equally over the subtrees; ``time_limit`` (seconds) only stops the search.
     ``runner``: an entered :class:`~linkage_micp.runner.Runner` to run the subtrees on (a local
     or running Dask cluster; None: serially in this process, the same numbers). ``rel_tol``, ``abs_tol``: boxes whose bound reaches ``best / (1 + rel_tol) -
-    abs_tol`` are pruned."""
+    abs_tol`` are pruned. ``polish=False``: no local least squares for upper bounds
+    (:attr:`~.search.Task.polish`): the same bound whenever it reaches ``cutoff`` (a proof), at a
+    fraction of the time when the cutoff is small, and no best linkage met but box centres."""
     started = time.time()
     q, norm = normalize(target)
     max_nodes, topologies = _topologies(topology_or_max_nodes)
@@ -152,6 +154,7 @@ def class_bound(target: ArrayLike, topology_or_max_nodes: Topology | Sequence[To
     tasks = [task for group in per_topology for task in group]
     if tasks and max_boxes is not None:
         tasks = [replace(task, max_boxes=max(1, int(max_boxes) // len(tasks))) for task in tasks]
+    tasks = tasks if polish else [replace(task, polish=False) for task in tasks]
     results = _run_waves(tasks, limit, runner)
     best, best_upper = None, math.inf
     for task, result in zip(tasks, results):

@@ -97,6 +97,11 @@ class Task:
     rods where the topology has one (the tasks of ``class_tasks``, whose orientations are
     :func:`orientation_choices`; the rods' ranges of ``lo``, ``hi`` then only limit ``w``);
     False: enclose the end effector as every other node."""
+    polish: bool = True
+    """Polish random linkages and promising box centres by local least squares for upper bounds
+    (:func:`~.search.run_task`); False: only box centres are evaluated. Polishes only lower the
+    pruning threshold below the cutoff when the class holds a linkage better than it, that is
+    when the cutoff is not proven anyway: a proof that an answer is optimal does not need them."""
 
 
 @dataclass(frozen=True)

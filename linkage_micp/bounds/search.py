@@ -206,7 +206,7 @@ def run_task(task: Task) -> TaskResult:
     lo, hi = _w_space(task) if _coupler(task) else (task.lo, task.hi)
     lo, hi, floor = lo[None].copy(), hi[None].copy(), np.zeros(1)
     variants = tip_variants(task)
-    upper, best, winner = _seeded(variants)
+    upper, best, winner = _seeded(variants) if task.polish else (math.inf, None, task)
     boxes = batches = 0
     while len(lo):
         batches += 1
@@ -220,7 +220,7 @@ def run_task(task: Task) -> TaskResult:
         bound = np.maximum(floor[pick], bound)
         centres = _centres(task, lo, hi)
         upper, best, winner = _attained(variants, centres, (upper, best, winner))
-        if batches % POLISH_EVERY == 0 and np.isfinite(bound).any():
+        if task.polish and batches % POLISH_EVERY == 0 and np.isfinite(bound).any():
             upper, best, winner = _promising(variants, centres[int(np.argmin(bound))], (upper, best, winner))
         keep = bound < _threshold(task, upper)
         lo, hi, bound, weights = lo[keep], hi[keep], bound[keep], weights[keep]
@@ -281,11 +281,13 @@ def _next_batch(floor: np.ndarray) -> np.ndarray:
 def _attained(variants: list[Task], centres: np.ndarray, met: Attained) -> Attained:
     """The best error met so far, after the exact errors of ``centres`` in every variant
     (:func:`tip_variants`) and a polish of the best of them when it beats the best (a polish
-    costs tens of milliseconds)."""
+    costs tens of milliseconds; none when the task does not polish, :attr:`Task.polish`)."""
     values = np.stack([evaluate(variant, centres) for variant in variants])
     v, k = np.unravel_index(int(np.argmin(values)), values.shape)
     if values[v, k] < met[0]:
         met = (float(values[v, k]), centres[k], variants[v])
+        if not variants[v].polish:
+            return met
         polished, x = _polish(variants[v], centres[k])
         if polished < met[0]:
             met = (polished, x, variants[v])

@@ -13,6 +13,11 @@ the MICP's class-bound cuts (:mod:`linkage_micp.blocks.class_cuts`). Under free 
 counts whose topologies all hang from a fixed node are bounded (the circle bound holds whatever
 the timing; the branch-and-bound assumes the timed crank angles).
 
+For an exact answer the bounds only try to prove it optimal, so they do not polish linkages
+for upper bounds (``class_bound(polish=False)``): polishes lower the pruning threshold only when a
+linkage beats the cutoff, when no proof is possible anyway, and on a five-node answer's 4-node
+bound they were most of its time (13 of 16 s profiled, for 58k boxes).
+
 Budget: ``class_boxes`` boxes per node count (the work that ends the search), within at most
 ``proof_time`` seconds for an exact answer, else :data:`CLASS_SHARE` of the time left. A search
 stopped early keeps a weaker bound, still valid; the stage never changes which linkage is
@@ -73,7 +78,7 @@ def class_bounds(run: Run) -> None:
     if not sizes or seconds <= 0 or boxes == 0:
         return
     options = sized_class(run)
-    best, weight = run.best(), run.settings.options.weight
+    best, weight, exact = run.best(), run.settings.options.weight, run.exact()
     stop = run.elapsed() + seconds
     parts = []
     for n in sizes:
@@ -81,7 +86,7 @@ def class_bounds(run: Run) -> None:
         part = class_bound(run.target, enumerate_topologies(n), box=options.box, min_length=options.min_length,
                            min_sin=math.sin(2 * math.pi / options.sectors), cutoff=cutoff,
                            time_limit=max(0.0, stop - run.elapsed()), max_boxes=boxes,
-                           runner=run.runner)
+                           runner=run.runner, polish=not exact)
         parts.append(part)
         run.note("class bound", f"every {n}-node linkage of the class: sum_sq >= {part.lower_bound:.6g} "
                                 f"(rms_rel {part.lower_bound_rms_rel:.4g}), {part.boxes} boxes, {part.seconds:.1f} s, "
