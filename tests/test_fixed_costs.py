@@ -1,4 +1,5 @@
-"""Per-run fixed costs (issue #13): a run whose answer is exact at once never imports Pyomo.
+"""Per-run fixed costs (issue #13): a run whose answer is exact at once never imports Pyomo (nor,
+for a three-node answer, the class bounds' SciPy optimizers).
 
 Pyomo (with the part of SciPy it pulls in) costs about a second per process; nothing of an exact
 answer's run needs it: not the solver check (:mod:`linkage_micp.micp_base`), not the settings,
@@ -30,6 +31,7 @@ linkage = random_linkage(4, rng).transformed(scale, offset)
 target = np.array([[float(f"{v:.9g}") for v in row] for row in simulate(linkage, samples).end_effector_path])
 result = synthesize(target, max_nodes=4, time_limit=60)
 print(json.dumps({"pyomo": sorted(m for m in sys.modules if m.split('.')[0] == 'pyomo')[:3],
+                  "optimize": "scipy.optimize" in sys.modules, "nodes": len(result.linkage.nodes),
                   "rms_rel": result.verification.error.rms_rel,
                   "exact": result.verification.error.rms_rel <= result.settings.options.exact_rms_rel,
                   "skipped": result.micp_skipped}))
@@ -50,6 +52,7 @@ def test_an_exact_answer_never_imports_pyomo() -> None:
     assert out["exact"], out
     assert "exact" in (out["skipped"] or ""), out
     assert out["pyomo"] == [], out
+    assert out["nodes"] == 3 and not out["optimize"], out   # no count below 3 to bound: no SciPy optimizers
 
 
 def test_micp_base_is_what_solve_and_model_use() -> None:

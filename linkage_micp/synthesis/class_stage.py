@@ -71,12 +71,13 @@ def _seconds(run: Run) -> float:
 
 def class_bounds(run: Run) -> None:
     """The stage of the module docstring; logs each count's bound and stores their union in
-    :attr:`Run.class_bound`."""
-    from ..bounds import ClassBound, class_bound
-
+    :attr:`Run.class_bound`. Nothing to bound (an exact three-node answer) imports nothing (the
+    bounds import SciPy's optimizers)."""
     sizes, seconds, boxes = class_sizes(run), _seconds(run), run.settings.options.class_boxes
     if not sizes or seconds <= 0 or boxes == 0:
         return
+    from ..bounds import ClassBound, class_bound
+
     options = sized_class(run)
     best, weight, exact = run.best(), run.settings.options.weight, run.exact()
     stop = run.elapsed() + seconds
