@@ -14,6 +14,9 @@ files. Three tools do that:
 * :func:`write_concurrently` -- several files written at once, each but the first by a forked
   child process (where forking is safe), so a figure and an animation take the time of the
   longer, not of both.
+* :class:`Preforked` -- a writer process forked before a long computation, which imports the
+  writers' modules (matplotlib) and draws once on another core meanwhile; :func:`write_concurrently` then hands
+  it the writers, so the files take the time of drawing them, without the imports.
 * :func:`reserve` -- an exclusive, non-blocking ``fcntl.flock`` on ``.NAME.lock`` beside the
   directory, held from before the search until the files are in place; a second run into the
   same directory gets :class:`~linkage_micp.errors.OutputBusyError` at once. The lock is
@@ -46,7 +49,7 @@ from typing import TypeVar
 from .errors import LinkageMicpError, OptionsError, OutputBusyError
 
 __all__ = ["RESULT_FILES", "is_result_entry", "check_directory", "reserve", "atomic_path", "atomic_directory",
-           "write_concurrently", "read_input"]
+           "write_concurrently", "Preforked", "read_input"]
 
 T = TypeVar("T")
 
@@ -169,6 +172,8 @@ def write_concurrently(writers: Mapping[str, Callable[[], Path]]) -> dict[str, P
     child is raised again in the parent (as a LinkageMicpError with its text when it cannot be
     pickled); when several writers fail, the first one's exception is raised.
     """
+    if _PREFORKED and _PREFORKED[-1].usable(writers):
+        return _PREFORKED[-1].write(writers)
     items = list(writers.items())
     if len(items) < 2 or not _can_fork():
         return {name: write() for name, write in items}
@@ -187,6 +192,93 @@ def write_concurrently(writers: Mapping[str, Callable[[], Path]]) -> dict[str, P
         if not ok:
             raise value
     return {name: outcomes[name][1] for name, _ in items}
+
+
+class Preforked:
+    """A process forked on entry (where :func:`write_concurrently` may fork) that runs
+    ``prepare()`` (imports, a first drawing) while the caller computes, then the writers
+    :func:`write_concurrently` is given inside the ``with`` block (when they pickle; else they run as without it): the
+    figure and the animation are drawn by modules already imported. The process ignores SIGINT
+    and SIGTERM and leaves when the block ends (or the caller dies: its pipe closes).
+
+    ``synth`` enters one before its search: on two cores the imports cost the run nothing."""
+
+    def __init__(self, prepare: Callable[[], object] | None = None) -> None:
+        self.prepare = prepare
+        self._pid: int | None = None
+        self._pipe = None
+
+    def __enter__(self) -> Preforked:
+        if _can_fork():
+            from multiprocessing import Pipe
+
+            sys.stdout.flush()
+            sys.stderr.flush()
+            mine, theirs = Pipe()
+            pid = os.fork()
+            if pid == 0:   # the child: never returns
+                mine.close()
+                _serve(theirs, self.prepare)
+            theirs.close()
+            self._pid, self._pipe = pid, mine
+            _PREFORKED.append(self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._pid is None:
+            return
+        _PREFORKED.remove(self)
+        self._pipe.close()   # the child reads EOF and leaves
+        os.waitpid(self._pid, 0)
+        self._pid = None
+
+    def usable(self, writers: Mapping[str, Callable[[], Path]]) -> bool:
+        """True while the process runs and ``writers`` can be sent to it (they pickle)."""
+        try:
+            return self._pid is not None and bool(pickle.dumps(dict(writers)))
+        except (pickle.PicklingError, AttributeError, TypeError):
+            return False
+
+    def write(self, writers: Mapping[str, Callable[[], Path]]) -> dict[str, Path]:
+        """:func:`write_concurrently` of ``writers`` in the process; its exception raised here."""
+        self._pipe.send(dict(writers))
+        try:
+            ok, value = self._pipe.recv()
+        except EOFError:
+            raise LinkageMicpError("the process writing the files ended without a result; run again") from None
+        if not ok:
+            raise value
+        return value
+
+
+_PREFORKED: list[Preforked] = []
+"""The :class:`Preforked` processes this process has entered, the last one used."""
+
+
+def _serve(pipe, prepare: Callable[[], object] | None) -> None:
+    """The loop of a :class:`Preforked` child: ``prepare()``, then write what it is sent."""
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        _PREFORKED.clear()
+        if prepare is not None:
+            with contextlib.suppress(Exception):   # only a head start: the writers import what they need
+                prepare()
+        while True:
+            try:
+                writers = pipe.recv()
+            except EOFError:
+                break
+            try:
+                outcome = (True, write_concurrently(writers))
+            except BaseException as exc:
+                outcome = (False, exc)
+            try:
+                pipe.send(outcome)
+            except Exception:
+                pipe.send((False, LinkageMicpError(f"{type(outcome[1]).__name__}: {outcome[1]}")))
+    finally:
+        os._exit(0)
 
 
 def _can_fork() -> bool:

@@ -215,6 +215,13 @@ def _children(pid: int) -> list[int]:
     return [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
 
 
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except FileNotFoundError:
+        return b""
+
+
 def _alive(pid: int) -> bool:
     """The process exists and is not a zombie (an orphan's reaper may be slow)."""
     try:
@@ -224,9 +231,10 @@ def _alive(pid: int) -> bool:
 
 
 def _wait_for_child(run: subprocess.Popen) -> list[int]:
-    """The solver process the run started (polled; the MICP stage has begun)."""
+    """The solver process the run started (polled; the MICP stage has begun): a child running
+    the solver worker (not the run's forked file writer, outputs.Preforked)."""
     while run.poll() is None:
-        kids = _children(run.pid)
+        kids = [k for k in _children(run.pid) if b"solvers" in _cmdline(k)]
         if kids:
             return kids
         time.sleep(0.05)

@@ -117,3 +117,40 @@ def test_the_parents_own_failure_waits_for_the_children(tmp_path):
 @pytest.mark.skipif(not FORKS, reason='the writers fork on Linux only')
 def test_an_exception_that_cannot_be_pickled_comes_back_as_its_text(tmp_path):
     _fresh("_an_exception_that_cannot_be_pickled_comes_back_as_its_text", tmp_path)
+
+
+def _line(path: Path, text: str) -> Path:
+    """A picklable writer: ``text`` and this process's id into ``path``."""
+    path.write_text(f"{text} {os.getpid()}")
+    return path
+
+
+def _fails(path: Path) -> Path:
+    raise LinkageMicpError(f"cannot write {path.name}")
+
+
+def _preforked_writes_picklable_writers_in_its_process(tmp_path):
+    import functools
+
+    from linkage_micp.outputs import Preforked
+
+    writers = {name: functools.partial(_line, tmp_path / f"{name}.txt", name) for name in ("figure", "animation")}
+    with Preforked(lambda: None) as writer:
+        child = writer._pid
+        written = write_concurrently(writers)
+        pids = {name: int(path.read_text().split()[1]) for name, path in written.items()}
+        assert list(written) == ["figure", "animation"] and pids["figure"] == child
+        assert pids["animation"] not in (child, os.getpid())   # the preforked process forks the second
+        local = write_concurrently({"figure": _writer(tmp_path / "lambda.txt", "x")})   # does not pickle
+        assert int(local["figure"].read_text().split()[1]) == os.getpid()
+        with pytest.raises(LinkageMicpError, match="cannot write bad"):
+            write_concurrently({"figure": functools.partial(_fails, tmp_path / "bad")})
+        again = write_concurrently(writers)   # still serving after a failure
+        assert int(again["figure"].read_text().split()[1]) == child
+    with pytest.raises(ChildProcessError):   # reaped when the block ended
+        os.waitpid(child, os.WNOHANG)
+
+
+@pytest.mark.skipif(not FORKS, reason="forks on Linux only")
+def test_a_preforked_process_writes_what_pickles_and_leaves_with_the_block(tmp_path):
+    _fresh("_preforked_writes_picklable_writers_in_its_process", tmp_path)

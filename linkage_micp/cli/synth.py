@@ -9,7 +9,8 @@ from pathlib import Path
 
 from ..enumeration import MAX_ENUMERATED_NODES
 from ..errors import OptionsError, SolverUnavailableError
-from ..outputs import reserve
+from ..outputs import Preforked, reserve
+from ..plotting import prepare
 from ..target import load_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
 from .common import PROG, add_runner_arguments, add_timing, closed_path, integer, number, runner_keywords, subcommand
@@ -144,7 +145,7 @@ def _synth(args: argparse.Namespace) -> int:
     _solver_ready(args)
     target = load_target(args.target)
     constraints = _design_constraints(args)
-    with reserve(args.out):
+    with Preforked(prepare), reserve(args.out):   # the files' writer imports matplotlib during the search
         with StageProgress(args.time_limit, quiet=args.quiet) as progress:
             result = synthesize(target, max_nodes=args.max_nodes, pieces=args.pieces, solver=args.solver,
                                 time_limit=args.time_limit, min_transmission_angle=math.radians(args.min_angle),

@@ -32,8 +32,25 @@ and :mod:`.animation` (GIFs).
 
 from __future__ import annotations
 
+import importlib
+
 from .animation import _animation_scene, animate  # noqa: F401 (_animation_scene: for linkage_micp.display)
 from .figure import draw_linkage, save_figure
 from .scene import _bounds, _size, _target_points, _triangles  # noqa: F401 (for linkage_micp.viewer)
 
 __all__ = ["draw_linkage", "save_figure", "animate"]
+
+
+def prepare() -> None:
+    """Import what :func:`save_figure` and :func:`animate` draw with (matplotlib's Agg canvas,
+    figure and artists, pillow's PNG and GIF writers): what a
+    :class:`linkage_micp.outputs.Preforked` writer does ahead, while the search runs, so that a
+    run's files cost only their drawing. (Drawing a first figure ahead as well measured slower on
+    a loaded machine: it competes with the search.)"""
+    for name in _DRAWING_MODULES:
+        importlib.import_module(name)
+
+
+_DRAWING_MODULES = ("matplotlib.backends.backend_agg", "matplotlib.figure", "matplotlib.collections",
+                    "matplotlib.patches", "matplotlib.patheffects", "PIL.Image", "PIL.PngImagePlugin",
+                    "PIL.GifImagePlugin")

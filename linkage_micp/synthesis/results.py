@@ -11,6 +11,7 @@ display. Objectives are the MICP's (Eq. MICP): ``sum_sq`` normalized plus ``w`` 
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections.abc import Mapping
@@ -453,16 +454,16 @@ def _save_linkage(linkage: Linkage, verification: Verification, view: Mapping[st
     linkage, its target drawn as ``view`` says (:func:`linkage_micp.display.target_view`: free
     timing's samples at their matched angles); the figure and the GIF are drawn at once
     (:func:`linkage_micp.outputs.write_concurrently`)."""
-    import matplotlib.backends.backend_agg  # noqa: F401 (imported once, before the writers fork)
-
-    from ..outputs import write_concurrently
+    from ..outputs import _PREFORKED, write_concurrently
     from ..plotting import animate, save_figure
 
+    if not _PREFORKED:   # imported once, before the writers fork (a Preforked process has them)
+        import matplotlib.backends.backend_agg  # noqa: F401
     folder.mkdir(parents=True, exist_ok=True)
     title = f"{len(linkage.nodes)} nodes, rms_rel {verification.error.rms_rel:.2e}"
-    writers = {"figure": lambda: save_figure(linkage, folder / "figure.png", title=title, **view)}
+    writers = {"figure": functools.partial(save_figure, linkage, folder / "figure.png", title=title, **view)}
     if animation:
-        writers["animation"] = lambda: animate(linkage, folder / "animation.gif", **view)
+        writers["animation"] = functools.partial(animate, linkage, folder / "animation.gif", **view)
     return {"linkage": linkage.save(folder / "linkage.json"), **write_concurrently(writers)}
 
 
