@@ -9,7 +9,8 @@ from pathlib import Path
 
 from ..enumeration import MAX_ENUMERATED_NODES
 from ..errors import OptionsError, SolverUnavailableError
-from ..outputs import reserve
+from ..outputs import Preforked, reserve
+from ..plotting import prepare
 from ..target import load_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
 from .common import (PROG, add_runner_arguments, add_timing, closed_path, integer, number, runner_keywords, subcommand,
@@ -100,7 +101,11 @@ def _class_keywords(args: argparse.Namespace) -> dict:
 
 
 def _design_constraints(args: argparse.Namespace) -> list:
-    """The design constraints named on the command line (linkage_micp.constraints)."""
+    """The design constraints named on the command line (linkage_micp.constraints, which imports
+    Pyomo: only when one is named)."""
+    named = (args.fix_center, args.region, args.min_rod, args.max_rod, args.nodes, args.rods)
+    if all(value is None for value in named) and not args.fix_pivot and not args.forbid:
+        return []
     from ..constraints import BoundedRegion, FixedCentre, FixedPivot, ForbiddenRegion, RodLengthLimits, SizeLimits
 
     out: list = []
@@ -119,7 +124,7 @@ def _design_constraints(args: argparse.Namespace) -> list:
 
 def _solver_ready(args: argparse.Namespace) -> None:
     """An OptionsError in CLI terms, before any search, when ``--solver`` cannot run."""
-    from ..solve import SOLVER_MODULES, check_available
+    from ..micp_base import SOLVER_MODULES, check_available
 
     if args.no_micp:
         return
@@ -142,10 +147,11 @@ def _synth(args: argparse.Namespace) -> int:
     _solver_ready(args)
     target = load_target(args.target)
     constraints = _design_constraints(args)
-    with reserve(args.out):
+    with Preforked(prepare), reserve(args.out):   # the files' writer imports matplotlib during the search
         with StageProgress(args.time_limit, quiet=args.quiet) as progress:
             result = synthesize(target, max_nodes=args.max_nodes, pieces=args.pieces, solver=args.solver,
-                                time_limit=synthesis_time(args.time_limit, args.started), min_transmission_angle=math.radians(args.min_angle),
+                                time_limit=synthesis_time(args.time_limit, args.started),
+                                min_transmission_angle=math.radians(args.min_angle),
                                 seed=args.seed, micp=not args.no_micp, constraints=constraints,
                                 solutions=args.solutions, samples=args.samples, timing=args.timing, closed=closed,
                                 exact_rms_rel=args.exact_rms_rel, **_class_keywords(args),

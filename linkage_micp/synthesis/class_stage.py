@@ -5,13 +5,18 @@ Contract: :func:`class_bounds` bounds, for every node count ``n`` from 3 to :dat
 ``w n`` by more than ``tolerance``; nothing without one), the error of every ``n``-node linkage of the MICP's class
 (:func:`~linkage_micp.bounds.class_bound` over the topologies of ``n`` nodes, with the box and
 minimum rod length the MICP is sized with,
-:func:`~linkage_micp.synthesis.micp_stage.sized_options`, and the MICP's angle bound
+:func:`~linkage_micp.synthesis.micp_stage.sized_class`, and the MICP's angle bound
 ``|sin| >= sin(2 pi / M)``), each with cutoff ``best - w n``: no more than the answer needs.
 Their union is recorded on the run (:attr:`~linkage_micp.synthesis.run.Run.class_bound`); it
 bounds the objective below (:meth:`~linkage_micp.bounds.ClassBound.objective_bound`) and becomes
 the MICP's class-bound cuts (:mod:`linkage_micp.blocks.class_cuts`). Under free timing only the
 counts whose topologies all hang from a fixed node are bounded (the circle bound holds whatever
 the timing; the branch-and-bound assumes the timed crank angles).
+
+For an exact answer the bounds only try to prove it optimal, so they do not polish linkages
+for upper bounds (``class_bound(polish=False)``): polishes lower the pruning threshold only when a
+linkage beats the cutoff, when no proof is possible anyway, and on a five-node answer's 4-node
+bound they were most of its time (13 of 16 s profiled, for 58k boxes).
 
 Budget: ``class_boxes`` boxes per node count (the work that ends the search), within at most
 ``proof_time`` seconds for an exact answer, else :data:`CLASS_SHARE` of the time left. A search
@@ -24,7 +29,7 @@ from __future__ import annotations
 import math
 
 from ..enumeration import enumerate_topologies
-from .micp_stage import sized_options
+from .micp_stage import sized_class
 from .run import Run
 
 __all__ = ["class_bounds", "class_sizes", "CLASS_NODES", "CLASS_SHARE"]
@@ -66,14 +71,15 @@ def _seconds(run: Run) -> float:
 
 def class_bounds(run: Run) -> None:
     """The stage of the module docstring; logs each count's bound and stores their union in
-    :attr:`Run.class_bound`."""
-    from ..bounds import ClassBound, class_bound
-
+    :attr:`Run.class_bound`. Nothing to bound (an exact three-node answer) imports nothing (the
+    bounds import SciPy's optimizers)."""
     sizes, seconds, boxes = class_sizes(run), _seconds(run), run.settings.options.class_boxes
     if not sizes or seconds <= 0 or boxes == 0:
         return
-    options = sized_options(run)
-    best, weight = run.best(), run.settings.options.weight
+    from ..bounds import ClassBound, class_bound
+
+    options = sized_class(run)
+    best, weight, exact = run.best(), run.settings.options.weight, run.exact()
     stop = run.elapsed() + seconds
     parts = []
     for n in sizes:
@@ -81,7 +87,7 @@ def class_bounds(run: Run) -> None:
         part = class_bound(run.target, enumerate_topologies(n), box=options.box, min_length=options.min_length,
                            min_sin=math.sin(2 * math.pi / options.sectors), cutoff=cutoff,
                            time_limit=max(0.0, stop - run.elapsed()), max_boxes=boxes,
-                           runner=run.runner)
+                           runner=run.runner, polish=not exact)
         parts.append(part)
         run.note("class bound", f"every {n}-node linkage of the class: sum_sq >= {part.lower_bound:.6g} "
                                 f"(rms_rel {part.lower_bound_rms_rel:.4g}), {part.boxes} boxes, {part.seconds:.1f} s, "
