@@ -120,3 +120,18 @@ def test_no_micp_is_built_after_the_clock_stopped_the_incumbent_stage(ellipse, m
     assert "stopped the incumbent stage before its work budget was spent" in result.micp_skipped
     assert not result.rounds and "micp_build" not in result.stage_times
     assert _sources(result, "incumbent pass 2 #")
+
+
+@pytest.mark.parametrize(("max_nodes", "degrees", "box"), [(6, 5.0, None), (7, 5.0, 10.0), (8, 5.0, 10.0),
+                                                          (7, 20.0, 1000.0), (4, 20.0, 1000.0)])
+def test_the_fits_box_widens_for_the_deep_search_and_under_an_angle(max_nodes, degrees, box):
+    """Fits and refinement keep their default box of 5 up to K = 6; the deep search's longer
+    chains get DEEP_BOX, and a minimum angle above the default ANGLE_BOX (far pivots)."""
+    from types import SimpleNamespace
+
+    from linkage_micp.incumbent.engine import DEEP_BOX
+    from linkage_micp.incumbent.fit import ANGLE_BOX
+    from linkage_micp.synthesis.incumbents import _box
+
+    run = SimpleNamespace(settings=SimpleNamespace(max_nodes=max_nodes, min_transmission_angle=math.radians(degrees)))
+    assert _box(run) == ({} if box is None else {"box": {10.0: DEEP_BOX, 1000.0: ANGLE_BOX}[box]})

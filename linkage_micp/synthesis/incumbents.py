@@ -106,11 +106,15 @@ def _refine_in_user_units(run: Run, refine: Callable[[Linkage, np.ndarray], Any]
 
 def _box(run: Run) -> dict[str, float]:
     """The ``box`` keyword (normalized units) of the engine's fits and of refinement: their
-    defaults, or :data:`~linkage_micp.incumbent.fit.ANGLE_BOX` when the minimum angle is above
-    the default (far pivots keep the angle large)."""
+    defaults up to K = 6, :data:`~linkage_micp.incumbent.engine.DEEP_BOX` in the deep search
+    (longer chains reach further), or :data:`~linkage_micp.incumbent.fit.ANGLE_BOX` when the
+    minimum angle is above the default (far pivots keep the angle large)."""
+    from ..incumbent.engine import DEEP_BOX, deep_search
     from ..incumbent.fit import ANGLE_BOX
 
-    return {"box": ANGLE_BOX} if run.settings.min_transmission_angle > DEFAULT_MIN_TRANSMISSION_ANGLE else {}
+    if run.settings.min_transmission_angle > DEFAULT_MIN_TRANSMISSION_ANGLE:
+        return {"box": ANGLE_BOX}
+    return {"box": DEEP_BOX} if deep_search(run.settings.max_nodes) else {}
 
 
 def _fit_options(run: Run) -> dict[str, Any]:
