@@ -312,7 +312,7 @@ def test_synth_hands_its_runner_options_to_synthesize(tmp_path, monkeypatch, ext
 @pytest.mark.parametrize("limit", [20.0, 300.0])
 def test_synth_time_limit_is_the_whole_commands(tmp_path, monkeypatch, limit):
     """--time-limit bounds the command: the synthesis gets what is left after reading the input,
-    less the reserve for writing its files (5 % of the limit, at most 3 s)."""
+    less the reserve for writing its files (5 % of the limit, at most 5 s)."""
     import time
 
     import linkage_micp.synthesis as synthesis
@@ -333,5 +333,5 @@ def test_synth_time_limit_is_the_whole_commands(tmp_path, monkeypatch, limit):
     with pytest.raises(Stop):
         main(["synth", str(target), "--max-nodes", "4", "--no-micp", "--out", str(tmp_path / "out"),
               "--time-limit", f"{limit:g}"])
-    assert 0.1 * limit <= seen["time_limit"] <= limit - min(3.0, 0.05 * limit)
+    assert 0.1 * limit <= seen["time_limit"] <= limit - min(5.0, 0.05 * limit)
     assert synthesis_time(limit, time.perf_counter() - 2 * limit) == pytest.approx(0.1 * limit)   # late: a tenth

@@ -23,9 +23,12 @@ __all__ = ["PROG", "Subcommand", "SUBCOMMANDS", "subcommand", "integer", "number
 
 PROG = "linkage-micp"
 
-WRITE_RESERVE = (0.05, 3.0)
-"""Seconds a ``--time-limit`` keeps for writing a synthesis's files: this share of the limit, at
-most this many (a figure and a 72-frame GIF written at once take 1.5-2 s on a quiet core)."""
+WRITE_RESERVE = (0.05, 5.0)
+"""Seconds a ``--time-limit`` keeps for writing a synthesis's files and leaving: this share of the
+limit, at most this many. A figure and a 72-frame GIF written at once take 1.5-2 s on a quiet
+core; at K = 8, two Dask workers busy to the end, ``synth --time-limit 300`` with 3 s kept
+ended 296.6 and 300.3 s after it started (its interpreter's start-up, before
+:func:`~linkage_micp.cli.main`, included)."""
 
 
 def synthesis_time(limit: float, started: float) -> float:

@@ -27,7 +27,7 @@ def _synth_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--solver", choices=("highs", "scip", "gurobi"), default="highs")
     parser.add_argument("--time-limit", type=number(positive=True), default=50.0, metavar="SECONDS",
                         help="wall-clock limit of the whole command, start-up and writing the files included "
-                             "(default 50; the synthesis gets what is left, less 5 %% of it, at most 3 s, for the files)")
+                             "(default 50; the synthesis gets what is left, less 5 %% of it, at most 5 s, for the files)")
     parser.add_argument("--min-angle", type=number(0.0, 90.0), default=math.degrees(DEFAULT_MIN_TRANSMISSION_ANGLE),
                         metavar="DEG", help="smallest transmission angle over the whole cycle, "
                                             "in [0, 90) degrees (default 5)")
