@@ -538,3 +538,26 @@ def test_a_singular_normal_matrix_in_one_start_does_not_stop_the_batch():
     step = _step(damped, gradient)
     assert np.allclose(step[0, :, 0], [1.0, 1.0]) and np.allclose(step[1, :, 0], [1.0, 0.5])
     assert np.isnan(_step(np.full((1, 2, 2), np.nan), gradient[:1])).all()
+
+
+def test_a_far_leader_just_before_the_exact_fit_is_not_refined():
+    """On a four-bar target the 3-node topology's fit leads far from the target (rms_rel > 1e-3)
+    and the four-bar's fit that follows is exact and ends the search: the far leader's
+    refinement, which would only have cost the refinement's start-up, is skipped. On a target no
+    topology traces exactly the same far leader is refined, as every new leader up to K = 6."""
+    calls = []
+
+    def counted(linkage, points):
+        calls.append(linkage)
+        return SimpleNamespace(linkage=linkage, success=False)
+
+    target, _ = unit_target(four_bar())
+    found = find_incumbents(target, 4, seed=0, rounds=1, refine=counted)
+    assert found.stopped == "exact" and found[0].rms_rel <= 1e-10
+    far = [c for c in found if c.topology.size == 3]
+    assert far and far[0].rms_rel > 1e-3 and not far[0].refined
+    assert calls == []
+    t = np.linspace(0.0, 2 * math.pi, T, endpoint=False)
+    ellipse, _ = normalize(np.column_stack([3.0 * np.cos(t), 1.2 * np.sin(t)]))
+    find_incumbents(ellipse, 4, seed=0, rounds=1, refine=counted)
+    assert calls, "a far leader followed by an inexact fit is refined"

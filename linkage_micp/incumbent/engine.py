@@ -230,11 +230,18 @@ def _best_candidate(
     search as it is, and its refinement would cost the Pyomo and Ipopt start-up alone."""
     out = [dataclasses.replace(c, time=time.perf_counter() - scoring.started) for c in ranked]
     ranked = list(out)
-    tried = refine is not None and bool(ranked) and ranked[0].rms_rel <= refine_below \
-        and not _exact(ranked[0], tolerance) and (leader is None or ranked[0].rank_key < leader.rank_key)
+    tried = _refines(ranked, refine, leader, refine_below, tolerance)
     if tried:
         out += _refined(ranked[:refine_top], scoring, refine)
     return min(out, key=lambda c: c.rank_key, default=None), tried
+
+
+def _refines(ranked: list[Candidate], refine: Callable[[Linkage, np.ndarray], object] | None,
+             leader: Candidate | None, refine_below: float, tolerance: float) -> bool:
+    """Whether :func:`_best_candidate` refines the best of ``ranked``: a hook, a best within
+    ``refine_below`` of the target, not exact, and better than ``leader``."""
+    return refine is not None and bool(ranked) and ranked[0].rms_rel <= refine_below \
+        and not _exact(ranked[0], tolerance) and (leader is None or ranked[0].rank_key < leader.rank_key)
 
 
 def _exact(candidate: Candidate, tolerance: float) -> bool:
@@ -381,6 +388,7 @@ class _Search:
         self.spent = 0
         self.tried: set[int] = set()       # topologies whose best candidate went through refinement
         self.stopped = "end"               # what stopped the search (Incumbents.stopped)
+        self.pending: tuple | None = None  # a far new leader waiting for the next fit (_consume)
 
     def rank(self, index: int) -> tuple[bool, float, int]:
         """Successive halving's rank of topology ``index``: its best candidate's rank key."""
@@ -413,6 +421,8 @@ class _Search:
             return False
         tasks = tasks_of(jobs, self.topologies, self.directions, self._task)
         done = consume_in_order(runner or Runner(workers=1), tasks, self._consume, self._in_time)
+        if self.pending is not None:   # the round's last fit led: refined now, as it would have been
+            done = self._flush() and done
         if not done:
             self.stopped = "exact" if self._exact_count() >= self.stopping.exact_needed else "time"
         elif len(jobs) < len(arms):
@@ -424,14 +434,35 @@ class _Search:
 
     def _consume(self, job: FitJob, ranked: list[Candidate]) -> bool:
         """One fit's candidates, in the order of the search: the topology's best kept (refined
-        when it leads, :func:`_best_candidate`). False when enough topologies are exact."""
-        index = job.index
+        when it leads, :func:`_best_candidate`). False when enough topologies are exact.
+
+        The refinement of a new leader far from the target (rms_rel above :data:`REFINE_BELOW`)
+        waits for the next fit (:meth:`_flush`): when that fit is exact and ends the search, the
+        far leader is kept unrefined (an exact target's first, smaller topologies lead at rms_rel
+        0.02-0.1 and their refinement cost the Pyomo and Ipopt start-up alone, 1.5-2.5 s of a
+        run that ends at the next fit); otherwise it is refined first, as it would have been."""
+        if self.pending is not None and not self._flush(ends=self._ends_search(job, ranked)):
+            return False
+        hook, leader = self._hook(job)
+        if _refines(ranked, hook, leader, self.stopping.refine_below, self.stopping.tolerance) \
+                and ranked[0].rms_rel > REFINE_BELOW:
+            self.pending = (job, ranked, hook, leader)
+            return True
+        self._settle(job, ranked, hook, leader)
+        return self._exact_count() < self.stopping.exact_needed
+
+    def _hook(self, job: FitJob) -> tuple[Callable[[Linkage, np.ndarray], object] | None, Candidate | None]:
+        """The refine hook for ``job``'s fit and the leader it must beat to be refined."""
         if self.fit_options.get("timing") == "free":   # refinement waits for round 0 and races the others
-            others = [c for i, c in self.best.items() if i != index]
+            others = [c for i, c in self.best.items() if i != job.index]
             hook = self.refine if job.round_ > 0 or len(others) + 1 >= len(self.topologies) else None
-            leader = min(others, key=lambda c: c.rank_key, default=None)
-        else:
-            hook, leader = self.refine, min(self.best.values(), key=lambda c: c.rank_key, default=None)
+            return hook, min(others, key=lambda c: c.rank_key, default=None)
+        return self.refine, min(self.best.values(), key=lambda c: c.rank_key, default=None)
+
+    def _settle(self, job: FitJob, ranked: list[Candidate], hook: Callable[[Linkage, np.ndarray], object] | None,
+                leader: Candidate | None) -> None:
+        """Keep the best of ``job``'s fit (refined by ``hook`` when it beats ``leader``)."""
+        index = job.index
         found, tried = _best_candidate(ranked, self.scoring, hook, self.refine_top, leader,
                                        self.stopping.refine_below, self.stopping.tolerance)
         if found is not None and (index not in self.best or found.rank_key < self.best[index].rank_key):
@@ -439,6 +470,18 @@ class _Search:
             self.tried.discard(index)
             if tried:
                 self.tried.add(index)
+
+    def _ends_search(self, job: FitJob, ranked: list[Candidate]) -> bool:
+        """Whether ``job``'s fit, exact at once, brings the exact topologies to ``exact_needed``."""
+        others = sum(_exact(c, self.stopping.tolerance) for i, c in self.best.items() if i != job.index)
+        return bool(ranked) and _exact(ranked[0], self.stopping.tolerance) and others + 1 >= self.stopping.exact_needed
+
+    def _flush(self, ends: bool = False) -> bool:
+        """Settle the pending far leader, unrefined when the next fit ``ends`` the search; False
+        when its refinement made enough topologies exact."""
+        job, ranked, hook, leader = self.pending
+        self.pending = None
+        self._settle(job, ranked, None if ends else hook, leader)
         return self._exact_count() < self.stopping.exact_needed
 
     def finish(self, leaders: int) -> None:
