@@ -17,6 +17,7 @@ __all__ = [
     "DependencyError",
     "OutputBusyError",
     "Interrupted",
+    "interruption",
 ]
 
 
@@ -68,3 +69,17 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signal: str = "SIGINT") -> None:
         super().__init__(signal)
         self.signal = signal
+
+
+def interruption(exc: BaseException) -> KeyboardInterrupt | None:
+    """The :class:`KeyboardInterrupt` (e.g. :class:`Interrupted`) that ``exc`` is or that caused
+    it, else None. A signal handler's exception raised while compiled code has called back into
+    Python (numba's dispatcher boxing the fits' kernel's arrays) reaches the caller as a
+    ``SystemError`` chained to it; it is still the interruption."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None

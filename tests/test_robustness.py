@@ -391,3 +391,19 @@ def test_keyboard_interrupt_in_synthesize_returns_the_verified_candidates_so_far
     assert result.interrupted == "SIGINT" and result.ok and len(result.candidates) == 1
     assert result.rounds == [] and result.to_dict()["interrupted"] == "SIGINT"
     assert result.summary().startswith("interrupted by SIGINT")
+
+
+def test_an_interruption_inside_compiled_code_is_still_the_interruption():
+    """A signal handler's Interrupted raised while numba's dispatcher calls back into Python
+    reaches the caller as a SystemError chained to it: errors.interruption finds it; any other
+    error is not one."""
+    from linkage_micp.errors import Interrupted, interruption
+
+    try:
+        try:
+            raise Interrupted("SIGTERM")
+        except Interrupted as stop:
+            raise SystemError("returned a result with an exception set") from stop
+    except SystemError as wrapped:
+        assert interruption(wrapped).signal == "SIGTERM"
+    assert interruption(SystemError("plain")) is None and interruption(ValueError()) is None

@@ -120,6 +120,9 @@ def test_no_micp_is_built_after_the_clock_stopped_the_incumbent_stage(ellipse, m
     assert "stopped the incumbent stage before its work budget was spent" in result.micp_skipped
     assert not result.rounds and "micp_build" not in result.stage_times
     assert _sources(result, "incumbent pass 2 #")
+    given = synthesize(ellipse, max_nodes=4, seed=3, incumbent_work=WORK, time_limit=40, class_boxes=0,
+                       incumbent_time=10.0)
+    assert given.rounds, "an incumbent_time the caller chose leaves the MICP its time"
 
 
 @pytest.mark.parametrize(("max_nodes", "degrees", "box"), [(6, 5.0, None), (7, 5.0, 10.0), (8, 5.0, 10.0),

@@ -8,7 +8,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from ..errors import LinkageMicpError
+from ..errors import LinkageMicpError, interruption
 from .common import PROG, SUBCOMMANDS
 from .signals import SIGNALS, signal_exit
 
@@ -48,8 +48,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     with SIGNALS.installed() as signals:
         try:
             code = args.run(args)
-        except KeyboardInterrupt as exc:   # errors.Interrupted from the handlers, or a Ctrl-C before they are in
-            name = getattr(exc, "signal", "SIGINT")
+        except (KeyboardInterrupt, SystemError) as exc:   # errors.Interrupted, or a Ctrl-C before they are in
+            if interruption(exc) is None:
+                raise
+            name = getattr(interruption(exc), "signal", "SIGINT")
             print(f"{PROG}: error: interrupted by {name}; nothing was written", file=sys.stderr)
             return signal_exit(name)
         except (LinkageMicpError, OSError) as exc:

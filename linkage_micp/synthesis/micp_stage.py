@@ -158,8 +158,9 @@ def _build(run: Run) -> tuple[Any, MICPOptions, bool, dict[str, int], float] | N
     """The MICP, sized for the best verified incumbent (and the alternatives asked for), with it
     as the start: ``(model, options, the start is a feasible point, its statistics, the seconds
     its build took)``; None
-    (skipped) when no time is left, when the clock stopped the incumbent stage with its work
-    budget not spent (its search still had fits to make: what is left is the share it keeps for
+    (skipped) when no time is left, when the run's own clock (no ``incumbent_time`` given)
+    stopped the incumbent stage with its work budget not spent (its search still had fits to
+    make: what is left is the share it keeps for
     refining its leaders, and the engine's own passes use it better than a MICP build, which at
     K = 8 takes longer than that), or when the build does not fit in the budget."""
     from ..model import model_statistics
@@ -168,7 +169,7 @@ def _build(run: Run) -> tuple[Any, MICPOptions, bool, dict[str, int], float] | N
     if run.remaining() < RESERVE + MICP_LEAST:
         skip_micp(run, f"{max(0.0, run.remaining()):.1f} s of the time limit left after the incumbent stage")
         return None
-    if run.incumbent_stopped == "time":
+    if run.incumbent_stopped == "time" and run.settings.options.incumbent_time is None:
         skip_micp(run, f"the time limit stopped the incumbent stage before its work budget was spent "
                        f"({max(0.0, run.remaining()):.1f} s left); give more time to have the MICP run")
         return None
