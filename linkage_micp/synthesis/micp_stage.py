@@ -154,10 +154,9 @@ def skip_micp(run: Run, why: str) -> None:
     run.note("micp", f"skipped: {why}")
 
 
-def _build(run: Run) -> tuple[Any, MICPOptions, bool, dict[str, int], float] | None:
+def _build(run: Run) -> tuple[Any, MICPOptions, bool, dict[str, int]] | None:
     """The MICP, sized for the best verified incumbent (and the alternatives asked for), with it
-    as the start: ``(model, options, the start is a feasible point, its statistics, the seconds
-    its build took)``; None
+    as the start: ``(model, options, the start is a feasible point, its statistics)``; None
     (skipped) when no time is left, when the run's own clock (no ``incumbent_time`` given)
     stopped the incumbent stage with its work budget not spent (its search still had fits to
     make: what is left is the share it keeps for
@@ -186,9 +185,8 @@ def _build(run: Run) -> tuple[Any, MICPOptions, bool, dict[str, int], float] | N
         return None
     _add_class_cuts(run, model)
     stats = model_statistics(model)
-    built = time.perf_counter() - start
-    run.timed("micp_build", built)
-    return model, options, accepted_start, stats, built
+    run.timed("micp_build", time.perf_counter() - start)
+    return model, options, accepted_start, stats
 
 
 def _add_class_cuts(run: Run, model: Any) -> None:
@@ -222,7 +220,7 @@ def micp(run: Run) -> None:
     built = _build(run)
     if built is None:
         return
-    model, options, accepted_start, stats, build_seconds = built
+    model, options, accepted_start, stats = built
     o, wanted = run.settings.options, run.settings.solutions
     run.micp_class = record_class(model, len(run.target))
     run.note("micp", f"model: {stats['binaries']} binaries, {stats['continuous']} continuous, "
@@ -230,7 +228,7 @@ def micp(run: Run) -> None:
     last_round = o.cut_rounds + 1 + 2 * (wanted - 1)
     returned: set = set()   # canonical topologies of the rounds' answers (each cut after its round)
     for number in range(1, last_round + 1):
-        budget = _round_budget(run, len(returned), build_seconds)
+        budget = _round_budget(run, len(returned))
         if budget < 1.0:
             if number == 1:
                 skip_micp(run, "no time left for its first round after building the MICP")
@@ -281,14 +279,11 @@ def micp(run: Run) -> None:
         run.note("micp", f"round {number}: {why}; topology cut, solving again")
 
 
-def _round_budget(run: Run, returned: int, build_seconds: float) -> float:
-    """Seconds for the next round: what is left but :data:`RESERVE`, the solver watchdog's
+def _round_budget(run: Run, returned: int) -> float:
+    """Seconds for the next round: what is left but :data:`RESERVE` and the solver watchdog's
     grace (:func:`~linkage_micp.solve.solve` may overrun its limit by 5 s + 10 % before the
-    kill) and the writing of the model for the solver, which :func:`~linkage_micp.solve.solve`
-    does before the solver's clock starts and which walks every constraint as the build did
-    (``build_seconds``: at K = 8, 11 s of build, and a round given 6.7 s ended 17.8 s later),
-    shared by the topologies still wanted when ``solutions > 1``."""
-    budget = (run.remaining() - RESERVE - 5.0 - build_seconds) / 1.1
+    kill), shared by the topologies still wanted when ``solutions > 1``."""
+    budget = (run.remaining() - RESERVE - 5.0) / 1.1
     wanted = run.settings.solutions
     return budget / max(1, wanted - returned) if wanted > 1 else budget
 
