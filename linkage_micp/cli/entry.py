@@ -49,9 +49,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             code = args.run(args)
         except (KeyboardInterrupt, SystemError) as exc:   # errors.Interrupted, or a Ctrl-C before they are in
-            if interruption(exc) is None:
+            stop = interruption(exc)
+            if stop is None:
                 raise
-            name = getattr(interruption(exc), "signal", "SIGINT")
+            name = getattr(stop, "signal", "SIGINT")
             print(f"{PROG}: error: interrupted by {name}; nothing was written", file=sys.stderr)
             return signal_exit(name)
         except (LinkageMicpError, OSError) as exc:
