@@ -22,7 +22,8 @@ Usage::
     python benchmarks/certificates.py             # the whole gallery, 600 s each
     python benchmarks/certificates.py --workers 2 # the targets two at a time (linkage_micp.runner)
 
-Writes ``benchmarks/results/certificates/<variant>.{md,json}`` (variants as in ``compare_methods.py``).
+Writes ``benchmarks/results/certificates/<variant>.{md,json}`` (variants as in ``compare_methods.py``,
+``_workers<N>`` when ``--workers`` is not 1).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import math
 import sys
 
 from _common import (QUICK_TARGETS, add_runner_arguments, command, finish_machine, fmt, gallery, machine,
-                     machine_line, micp_rounds, render_results, run_tasks, score, table, timed, variant,
+                     machine_line, micp_rounds, option_suffix, render_results, run_tasks, score, table, timed, variant,
                      write_results)
 from linkage_micp.bounds import rms_rel
 from linkage_micp.synthesis import synthesize
@@ -136,7 +137,7 @@ def main() -> None:
     default_time = 30.0 if args.quick else 600.0
     args.time = args.time or default_time
     args.command = command("certificates.py", sys.argv[1:])
-    name = variant(args.quick, args.time, default_time, args.targets)
+    name = variant(args.quick, args.time, default_time, args.targets) + option_suffix(workers=(args.workers, 1))
     if args.anchor_cuts != "fixed":
         name += f"_anchor_{args.anchor_cuts}"
     if args.render:

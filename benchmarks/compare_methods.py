@@ -30,8 +30,8 @@ Writes ``benchmarks/results/compare_methods/<variant>.{md,json}`` and every answ
 ``linkage-micp/1`` JSON under ``benchmarks/results/compare_methods/linkages/<variant>/<target>_<method>.json``
 (read by ``gallery_grid.py``). The variant is ``quick`` or ``full`` (no suffix), suffixed by
 ``--time``, ``--targets`` and ``--methods`` when given (e.g. ``full_20s``,
-``full_methods-pipeline-incumbent``), so no run overwrites another's; the tables show only the
-methods that ran.
+``full_methodspipeline-incumbent``) and by ``--workers`` when not 1 (``full_workers2``), so no run
+overwrites another's; the tables show only the methods that ran.
 """
 
 from __future__ import annotations
@@ -328,7 +328,7 @@ def main() -> None:
     targets = gallery(args.targets or (QUICK_TARGETS if args.quick else None))
     methods = tuple(m for m in METHODS if m in (args.methods or METHODS))
     name = variant(args.quick, args.time, default_time, args.targets) + \
-        option_suffix(methods=(list(methods), list(METHODS)))
+        option_suffix(methods=(list(methods), list(METHODS)), workers=(args.workers, 1))
     if args.render:
         render_results("compare_methods", name, args, markdown)
         return
