@@ -116,9 +116,10 @@ def markdown(rows: list[dict], args: argparse.Namespace, info: dict) -> list[str
               "piecewise-linear square bounds).",
               "- The bound is a bound of the *relaxation*; an exact answer (rms_rel ~ 0) has objective "
               "w * nodes, and the bound says no linkage in the class does better on fewer nodes.",
-              "- The time limit covers the whole pipeline: incumbents get half (they stop early on an exact "
-              "fit), the MICP what is left "
-              "less a reserve for extraction, refinement and the solver watchdog."]
+              "- The time limit covers the whole pipeline, under the time policy of `docs/architecture.md`: "
+              "the incumbent engine first, to its work budget (an exact answer ends the run); then the class "
+              "bounds, the MICP with what is left (skipped when the incumbent stage used the whole clock, "
+              "ended when it stalls), and the engine's passes over its leaders with the rest."]
     return lines
 
 
