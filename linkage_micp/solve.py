@@ -7,9 +7,9 @@ and is generic over any Pyomo ``ConcreteModel``:
    sets and quadratic terms, which SCIP and Gurobi read; HiGHS accepts only linear models);
 2. a child process (``linkage_micp.solvers``) reads the file into the solver's own API, streams every
    improving incumbent, dual-bound improvements and the solver log back through a pipe;
-3. the parent kills the child at ``time_limit`` plus a grace margin (SCIP was measured overrunning
-   a 120 s limit to 250 s), keeps the best incumbent streamed so far, and loads the incumbent's
-   values into the model's variables by name.
+3. the parent kills the child at its limit (``time_limit`` less the time step 1 took) plus a
+   grace margin (SCIP was measured overrunning a 120 s limit to 250 s), keeps the best incumbent
+   streamed so far, and loads the incumbent's values into the model's variables by name.
 
 Example::
 
@@ -134,6 +134,17 @@ class _Stream:
                 self.bound = self.done["bound"]
         elif kind == "error":
             self.error = message[1]
+
+
+MIN_SOLVER_SHARE = 0.1
+"""The least share of ``time_limit`` the solver gets, however long writing the model took."""
+
+
+def _solver_limit(time_limit: float, spent: float) -> float:
+    """The solver's own limit: what writing the model (``spent`` seconds) left of the call's
+    ``time_limit``, at least :data:`MIN_SOLVER_SHARE` of it. (At K = 8 the LP file of 66k
+    constraints took 11 s to write, which a limit given whole to the solver overran.)"""
+    return max(float(time_limit) - spent, MIN_SOLVER_SHARE * float(time_limit))
 
 
 def _grace_seconds(time_limit: float) -> float:
@@ -350,8 +361,10 @@ def solve(
         model: a Pyomo model with one active objective, linear or quadratic constraints and
             optionally SOS1/SOS2 constraints (HiGHS: linear only).
         solver: ``"highs"``, ``"scip"`` or ``"gurobi"``.
-        time_limit: seconds given to the solver; the child is killed ``5 + 0.1 * time_limit``
-            seconds later if it is still running.
+        time_limit: seconds for the call: the solver gets what writing the model leaves of
+            them (at least :data:`MIN_SOLVER_SHARE` of them, :func:`_solver_limit`), and the
+            child is killed ``5 + 0.1 *`` that many seconds after its limit if it is still
+            running.
         mip_gap: relative optimality gap at which the solver stops.
         log: ``True`` prints the solver log to stdout, a callable receives it line by line.
         warmstart: give the current values of the model's (unfixed) variables as MIP start.
@@ -395,11 +408,12 @@ def solve(
         if warmstart:
             start = {name: float(var.value) for name, var in columns.items() if var.value is not None}
             start.update({name: 1.0 for name in names if name not in columns})
+        solver_limit = _solver_limit(time_limit, time.perf_counter() - started)
         request = {
             "lp_path": str(lp_path),
             "columns": names,
             "solver": solver,
-            "time_limit": float(time_limit),
+            "time_limit": solver_limit,
             "mip_gap": float(mip_gap),
             "log": log is not False,
             "threads": DEFAULT_THREADS if threads is None else threads,
@@ -407,8 +421,8 @@ def solve(
         }
         request_path = Path(tmp) / "request.pkl"
         request_path.write_bytes(pickle.dumps(request))
-        stream = _watch(request_path, float(time_limit), _log_sink(log), stall)
-    status, message = _outcome(stream, solver, float(time_limit))
+        stream = _watch(request_path, solver_limit, _log_sink(log), stall)
+    status, message = _outcome(stream, solver, solver_limit)
     objective = stream.objective
     if objective is not None and stream.names is not None:
         for name, value in zip(stream.names, stream.values):

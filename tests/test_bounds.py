@@ -175,3 +175,18 @@ def test_without_polishes_a_proof_attempt_is_the_same_search():
                                                                 polished.complete)
     assert [row.lower for row in plain.rows] == [row.lower for row in polished.rows]
     assert plain.best_sum_sq >= polished.best_sum_sq
+
+
+def test_no_polish_starts_after_the_deadline(monkeypatch):
+    """Wall time only stops work: a subtree whose deadline has passed polishes nothing (a class
+    bound's starting polishes were most of a loaded machine's overrun), and its bound stays valid."""
+    from linkage_micp.bounds import search
+
+    calls = []
+    polish = search._polish
+    monkeypatch.setattr(search, "_polish", lambda *args: calls.append(1) or polish(*args))
+    points = simulate(compact_five_node(), 6).end_effector_path
+    late = class_bound(points, FOUR_BAR, min_sin=MIN_SIN, max_boxes=4_000, time_limit=1e-9)
+    assert not calls and not late.complete
+    on_time = class_bound(points, FOUR_BAR, min_sin=MIN_SIN, max_boxes=4_000)
+    assert calls and 0.0 <= late.lower_bound <= on_time.lower_bound

@@ -9,6 +9,8 @@ import pickle
 import subprocess
 import sys
 import tempfile
+import time
+from pathlib import Path
 
 import numpy as np
 import pyomo.environ as pyo
@@ -478,6 +480,29 @@ def test_watchdog_keeps_the_incumbents_a_real_solver_streamed(monkeypatch, solve
     assert result.ok and pyo.value(m.o) == pytest.approx(result.objective, abs=1e-6)
     assert result.wall_time < 60
     assert_history(result, minimize=True)
+
+
+def test_the_time_the_write_took_is_taken_off_the_solver_limit(monkeypatch):
+    """solve's time_limit covers writing the LP file: the solver and its watchdog get the rest."""
+    write, watch, seen = solve_mod._write_lp, solve_mod._watch, {}
+
+    def slow_write(model, path):
+        time.sleep(0.6)
+        return write(model, path)
+
+    def spy(request_path, time_limit, *args, **kwargs):
+        seen.update(pickle.loads(Path(request_path).read_bytes()), watched=time_limit)
+        return watch(request_path, time_limit, *args, **kwargs)
+
+    monkeypatch.setattr(solve_mod, "_write_lp", slow_write)
+    monkeypatch.setattr(solve_mod, "_watch", spy)
+    solve(tiny_integer_model(), "highs" if HAS["highs"] else "scip", time_limit=5.0)
+    assert seen["time_limit"] <= 5.0 - 0.6 and seen["watched"] == seen["time_limit"]
+
+
+def test_the_solver_keeps_a_share_of_its_limit_however_long_the_write():
+    assert solve_mod._solver_limit(10.0, 3.0) == 7.0
+    assert solve_mod._solver_limit(10.0, 30.0) == pytest.approx(solve_mod.MIN_SOLVER_SHARE * 10.0)
 
 
 def test_crashing_child_is_an_error_status(monkeypatch, tmp_path):

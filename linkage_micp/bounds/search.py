@@ -220,7 +220,7 @@ def run_task(task: Task) -> TaskResult:
         bound = np.maximum(floor[pick], bound)
         centres = _centres(task, lo, hi)
         upper, best, winner = _attained(variants, centres, (upper, best, winner))
-        if task.polish and batches % POLISH_EVERY == 0 and np.isfinite(bound).any():
+        if task.polish and batches % POLISH_EVERY == 0 and np.isfinite(bound).any() and not _late(task):
             upper, best, winner = _promising(variants, centres[int(np.argmin(bound))], (upper, best, winner))
         keep = bound < _threshold(task, upper)
         lo, hi, bound, weights = lo[keep], hi[keep], bound[keep], weights[keep]
@@ -255,7 +255,9 @@ def tip_variants(task: Task) -> list[Task]:
 
 def _seeded(variants: list[Task]) -> Attained:
     """The best of :data:`STARTS` polished random linkages of the class in the task's box
-    (drawn with the task's ``seed``), in each of its ``variants``: an early cutoff."""
+    (drawn with the task's ``seed``), in each of its ``variants``: an early cutoff. None starts
+    after the task's deadline (:func:`_late`): a polish takes tens of milliseconds, far more on a
+    loaded machine, and a class bound runs them in every subtree."""
     task = variants[0]
     rng = np.random.default_rng(task.seed)
     x = task.lo + rng.random((STARTS * 1000, len(task.lo))) * (task.hi - task.lo)
@@ -263,9 +265,16 @@ def _seeded(variants: list[Task]) -> Attained:
     for variant in variants:
         values = evaluate(variant, x)
         for k in np.argsort(values)[:STARTS]:
+            if _late(task):
+                return met
             if np.isfinite(values[k]):
                 met = min(met, (*_polish(variant, x[k]), variant), key=lambda found: found[0])
     return met
+
+
+def _late(task: Task) -> bool:
+    """The task's deadline has passed: no polish starts any more (wall time only stops work)."""
+    return task.deadline is not None and time.time() > task.deadline
 
 
 def _next_batch(floor: np.ndarray) -> np.ndarray:
@@ -286,7 +295,7 @@ def _attained(variants: list[Task], centres: np.ndarray, met: Attained) -> Attai
     v, k = np.unravel_index(int(np.argmin(values)), values.shape)
     if values[v, k] < met[0]:
         met = (float(values[v, k]), centres[k], variants[v])
-        if not variants[v].polish:
+        if not variants[v].polish or _late(variants[v]):
             return met
         polished, x = _polish(variants[v], centres[k])
         if polished < met[0]:
