@@ -110,7 +110,7 @@ print("bound without anchor cuts:", plain.bound, "| gap", round(plain.gap, 3))
 # ## A certificate with a gap
 #
 # A measured curve is not traced exactly by any linkage. Here: the same four-bar's curve with
-# half a millimetre of noise, with 3 seconds for the incumbent engine, then the class bounds of
+# half a millimetre of noise, 60 seconds in all: 3 seconds for the incumbent engine, then the class bounds of
 # the three- and four-node linkages (within half of what is left, `class_boxes` boxes each) and
 # the rest for the MICP (the pipeline keeps about 10 seconds in reserve for refining and
 # verifying the MICP's answers). `result.bound` is the larger of the two proofs.
@@ -120,7 +120,7 @@ import numpy as np
 
 rng = np.random.default_rng(7)
 noisy = target + rng.normal(0.0, 0.5, target.shape)
-short = lm.synthesize(noisy, max_nodes=4, time_limit=TIME_LIMIT, incumbent_time=3.0)
+short = lm.synthesize(noisy, max_nodes=4, time_limit=60, incumbent_time=3.0)  # 60 s even when quick: the MICP needs its share
 for r in short.rounds:
     print(f"round {r.round}: {r.status}, objective {r.objective}, bound {r.bound}, {r.wall_time:.1f} s")
 print("verified objective:", short.best.objective, "| bound:", short.bound, "| gap:", round(short.gap, 3))
