@@ -361,10 +361,9 @@ def solve(
         model: a Pyomo model with one active objective, linear or quadratic constraints and
             optionally SOS1/SOS2 constraints (HiGHS: linear only).
         solver: ``"highs"``, ``"scip"`` or ``"gurobi"``.
-        time_limit: seconds for the call: the solver gets what writing the model leaves of
-            them (at least :data:`MIN_SOLVER_SHARE` of them, :func:`_solver_limit`), and the
-            child is killed ``5 + 0.1 *`` that many seconds after its limit if it is still
-            running.
+        time_limit: seconds for the call: the solver's limit is what writing the model
+            leaves of them (at least :data:`MIN_SOLVER_SHARE` of them, :func:`_solver_limit`),
+            and the child is killed 5 s + 10 % of that limit after it if still running.
         mip_gap: relative optimality gap at which the solver stops.
         log: ``True`` prints the solver log to stdout, a callable receives it line by line.
         warmstart: give the current values of the model's (unfixed) variables as MIP start.

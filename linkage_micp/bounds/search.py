@@ -226,7 +226,7 @@ def run_task(task: Task) -> TaskResult:
         lo, hi, bound, weights = lo[keep], hi[keep], bound[keep], weights[keep]
         live = open_floor < _threshold(task, upper)
         open_lo, open_hi, open_floor = open_lo[live], open_hi[live], open_floor[live]
-        if len(lo) and (boxes >= task.max_boxes or (task.deadline is not None and time.time() > task.deadline)):
+        if len(lo) and (boxes >= task.max_boxes or _late(task)):
             floor = min(float(bound.min()), float(open_floor.min(initial=math.inf)))
             return TaskResult(max(0.0, min(_threshold(task, upper), floor)), upper, best, boxes, False,
                               winner.orientations)
@@ -273,7 +273,8 @@ def _seeded(variants: list[Task]) -> Attained:
 
 
 def _late(task: Task) -> bool:
-    """The task's deadline has passed: no polish starts any more (wall time only stops work)."""
+    """The task's deadline has passed: the search stops, and no polish starts any more (wall
+    time only stops work)."""
     return task.deadline is not None and time.time() > task.deadline
 
 
