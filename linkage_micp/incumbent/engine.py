@@ -31,7 +31,7 @@ from .fit import Fit, fit_topology
 from .halving import halving_work, successive_halving
 from .pool import FitJob, FitTask, consume_in_order, tasks_of
 
-__all__ = ["Incumbents", "DEFAULT_WORK", "DEEP_FROM", "DEEP_STARTS", "DEEP_REFINED", "DEEP_BOX", "DEEP_FINISH_SHARE",
+__all__ = ["Incumbents", "DEFAULT_WORK", "DEEP_FROM", "DEEP_STARTS", "SCREEN_FROM", "DEEP_REFINED", "DEEP_BOX", "DEEP_FINISH_SHARE",
            "KEEP", "MAX_STARTS", "REFINE_BELOW", "Candidate", "deep_search", "default_starts", "searched_topologies",
            "default_refine_below", "default_work", "find_incumbents"]
 
@@ -55,16 +55,26 @@ candidates, and the search is short."""
 DEEP_FROM = 7
 """Smallest ``max_nodes`` of the deep search (:func:`deep_search`): from K = 7 the engine skips
 the :func:`~linkage_micp.enumeration.redundant` topologies, screens every other one with
-:data:`DEEP_STARTS` starts and runs the successive halving to its end (:func:`default_work`)."""
+:func:`default_starts` starts and runs the successive halving to its end (:func:`default_work`)."""
 
 DEEP_STARTS = 2
-"""Starts per crank direction of the deep search's round 0 (:func:`default_starts`). A fit's
-cost is mostly its Levenberg-Marquardt iterations, run on all its starts at once, so 2 starts
-cost about half as much as 8 (0.46 s against 0.94 s per 7-node topology, one process at load
-2-3) and reach every topology twice as soon; the halving then doubles the starts of the better
-half each round. On two hidden 7-node targets a 2-start round 0 ranked the hidden topology 29th
-and 1st of 149; fewer iterations instead (1 start, 30 iterations) ranked it 84th and 78th, no
-better than chance."""
+"""Starts per crank direction of round 0 from :data:`SCREEN_FROM` nodes (:func:`default_starts`).
+A fit's cost is mostly its Levenberg-Marquardt iterations, run on all its starts at once, so 2
+starts cost about half as much as 8 (0.46 s against 0.94 s per 7-node topology, one process at
+load 2-3) and reach every topology twice as soon; the halving then doubles the starts of the
+better half each round. Fewer iterations instead (1 start, 30 iterations) ranked the hidden
+topology of two 7-node targets 84th and 78th of 149, no better than chance."""
+
+SCREEN_FROM = 8
+"""Smallest ``max_nodes`` whose round 0 screens with :data:`DEEP_STARTS` starts instead of 8
+(:func:`default_starts`): the 1,049 topologies of up to 8 nodes, whose 2-start halving the
+clock already cuts. At K = 7 (149 topologies) 8 starts fit in the time and rank far better: on
+hidden 7-node cases 1-4 of ``benchmarks/deep_recovery.py`` a 2-start round 0 ranked the hidden
+topology 92nd, 10th, 17th and 77th (best rms_rel 1.6e-3, 2.0e-4, 1.8e-4, 2.4e-4), an 8-start
+one 26th, 1st, 19th and 46th (4.5e-4, 1.4e-4, 7.6e-5, 5.1e-5), in 26-33 s against 12-17 s
+serially (``find_incumbents(unit, 7, n_starts=..., rounds=1, box=DEEP_BOX)``); case 1, whose
+hidden topology the 2-start round dropped, is then recovered (4.4e-5 after the incumbent
+stage's whole halving, 98 s on 2 workers)."""
 
 DEEP_REFINED = 8
 """Topologies whose best candidates the deep search refines at its end (the final leader alone
@@ -97,15 +107,15 @@ MAX_STARTS = 256
 
 def deep_search(max_nodes: int) -> bool:
     """Whether :func:`find_incumbents` over topologies of up to ``max_nodes`` nodes is the deep
-    search (from :data:`DEEP_FROM` nodes): irredundant topologies only, :data:`DEEP_STARTS`
-    starts in round 0, leaders refined only near the target (:func:`default_refine_below`)."""
+    search (from :data:`DEEP_FROM` nodes): irredundant topologies only, the successive halving
+    to its end, leaders refined only near the target (:func:`default_refine_below`)."""
     return max_nodes >= DEEP_FROM
 
 
 def default_starts(max_nodes: int) -> int:
-    """The default ``n_starts`` of :func:`find_incumbents`: 8 up to K = 6, :data:`DEEP_STARTS`
-    in the deep search (:func:`deep_search`)."""
-    return DEEP_STARTS if deep_search(max_nodes) else 8
+    """The default ``n_starts`` of :func:`find_incumbents`: 8, :data:`DEEP_STARTS` from
+    :data:`SCREEN_FROM` nodes."""
+    return DEEP_STARTS if max_nodes >= SCREEN_FROM else 8
 
 
 def searched_topologies(max_nodes: int) -> list[Topology]:
@@ -122,7 +132,7 @@ def default_work(max_nodes: int, n_starts: int | None = None, directions: int = 
     nodes: :data:`DEFAULT_WORK` up to K = 6; in the deep search the whole successive halving
     (:func:`~linkage_micp.incumbent.halving.halving_work`) over :func:`searched_topologies` from
     ``n_starts`` (None: :func:`default_starts`) starts per direction down to :data:`KEEP`
-    topologies (K = 7: 4,716 starts; K = 8: 38,844); the wall-clock budget usually stops a
+    topologies (K = 7: 16,816 starts; K = 8: 38,844); the wall-clock budget usually stops a
     K = 8 search first."""
     if not deep_search(max_nodes):
         return DEFAULT_WORK
@@ -285,7 +295,7 @@ def find_incumbents(
     ``target_unit`` ``(T, 2)``: the target in normalized units (row ``d`` at crank angle
     ``2*pi*d/T``). Successive halving: round 0 fits every topology of
     :func:`searched_topologies` (smallest first; from K = 7 the irredundant ones) with
-    ``n_starts`` (None: :func:`default_starts`, 8, or :data:`DEEP_STARTS` from K = 7) starts
+    ``n_starts`` (None: :func:`default_starts`, 8, or :data:`DEEP_STARTS` from K = 8) starts
     per crank direction (:func:`fit_topology`, extra ``fit_options`` passed on: design
     ``constraints`` and their ``normalization``, ``min_sin``, ``substeps``, ...); each later round
     fits the better half (at least ``keep``) of the previous round's topologies with twice the
@@ -314,7 +324,8 @@ def find_incumbents(
     only within ``rounds`` rounds (None: no limit but ``work``). The search also stops as soon as
     ``exact_needed`` topologies have a candidate that assembles, meets ``required_sin`` and has
     ``rms_rel <= tolerance`` (several, when alternatives are wanted), and when ``time_budget`` seconds (wall clock,
-    checked before each round and after each task of the pool) are spent: the clock only stops work, so the result depends only on
+    checked before each round and after each task of the pool, and by the fits themselves, which
+    stop iterating at the fitting rounds' end: ``fit_topology``'s ``deadline``) are spent: the clock only stops work, so the result depends only on
     ``seed`` and the options (each fit draws from a generator seeded with ``seed``, the round and
     the topology's position) unless the time budget cuts the search short. Returns :class:`Incumbents`, one
     :class:`Candidate` per topology fitted — its best linkage over all rounds — assembling ones
@@ -339,9 +350,10 @@ def find_incumbents(
     refine_below = default_refine_below(max_nodes) if refine_below is None else refine_below
     scoring = _Scoring(target, timing, closed, time.perf_counter(), required_sin)
     topologies = [t for t in searched_topologies(max_nodes) if admit is None or admit(t)]
-    search = _Search(topologies, scoring, seed, evaluate, dict(fit_options, timing=timing, closed=closed),
-                     _Stopping(work, time_budget, tolerance, exact_needed, refine_below,
-                               time_budget * (1.0 - DEEP_FINISH_SHARE) if deep_search(max_nodes) else time_budget),
+    fitting_time = time_budget * (1.0 - DEEP_FINISH_SHARE) if deep_search(max_nodes) else time_budget
+    search = _Search(topologies, scoring, seed, evaluate,
+                     dict(fit_options, timing=timing, closed=closed, deadline=time.time() + fitting_time),
+                     _Stopping(work, time_budget, tolerance, exact_needed, refine_below, fitting_time),
                      refine, refine_top)
     successive_halving(len(topologies), lambda arms, round_, starts: search.round(runner, arms, round_, starts),
                        search.rank, n_starts=n_starts, max_starts=max_starts, keep=keep, rounds=rounds)

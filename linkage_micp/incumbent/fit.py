@@ -12,6 +12,7 @@ the better kept, for at most ``settle_rounds`` rounds (:func:`_settle`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
@@ -164,7 +165,7 @@ def _fit(problem: Problem, starts: _Starts, max_iterations: int) -> tuple[np.nda
     out = []
     for first in range(0, len(starts), chunk):
         part = starts.take(np.arange(first, min(first + chunk, len(starts))))
-        out.append(levenberg_marquardt(residual, part.x, max_iterations, part.frozen))
+        out.append(levenberg_marquardt(residual, part.x, max_iterations, part.frozen, problem.deadline))
     return np.concatenate([x for x, _ in out]), np.concatenate([r for _, r in out])
 
 
@@ -213,6 +214,7 @@ def fit_topology(
     closed: bool = True,
     settle: int = SETTLE,
     settle_rounds: int = SETTLE_ROUNDS,
+    deadline: float = math.inf,
 ) -> list[Fit]:
     """Multi-start least-squares fits of ``topology``'s geometry to ``target`` (module docstring).
 
@@ -237,6 +239,9 @@ def fit_topology(
     the target's by ``normalization``, default the identity), each stated on the fits by its
     ``build_fit`` (:class:`FitSetup`): pinned points are fixed parameters of every start and
     fit, penalties join the least squares from the start, times ``penalty_weight``.
+    ``deadline`` (``time.time()``): no Levenberg-Marquardt iteration starts after it, so that a
+    search the clock stops has no fit still running on a worker (the fits return the points
+    they reached; the clock only stops work).
 
     ``timing="free"`` (``docs/timing.md``): the rows of ``target`` are ordered points and the
     sample angles are variables of the fit, monotone by construction
@@ -268,7 +273,7 @@ def fit_topology(
     if len(setup.pivots) > topology.kinds.count(FIXED):
         return []
     problem = Problem(topology, target, crank_angles(len(target) * substeps), substeps, min_sin, 0.0, box,
-                       tuple(setup.penalties), penalty_weight, timing, check_angles(timing))
+                       tuple(setup.penalties), penalty_weight, timing, check_angles(timing), deadline)
     starts = _initial(problem, screen * race * n_starts * len(directions), directions, rng, setup)
     cost = np.sum(_evaluate(problem, starts) ** 2, axis=1)
     best = np.argsort(np.where(np.isfinite(cost), cost, np.inf))[: race * n_starts * len(directions)]

@@ -7,6 +7,8 @@ their Jacobian.
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -44,6 +46,7 @@ def levenberg_marquardt(
     x: np.ndarray,
     max_iterations: int,
     frozen: np.ndarray,
+    deadline: float = math.inf,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Minimize ``|residual(x_s)|^2`` from every start ``x_s`` (rows of ``x``) at once.
 
@@ -56,8 +59,9 @@ def levenberg_marquardt(
     residual) is a failed step. A start stops when its cost falls below 1e-26, its relative
     decrease below 1e-12, ``lam`` reaches 1e10, or its Jacobian is not finite (a rod of length
     0; read off the diagonal of ``J'J``, non-finite exactly when a column of ``J`` is, or is so
-    large that its square overflows, where no step could be taken either). Returns the final
-    points and residuals.
+    large that its square overflows, where no step could be taken either). No iteration starts
+    after ``deadline`` (``time.time()``; wall time only stops work: the starts keep the points
+    they reached). Returns the final points and residuals.
     """
     count, n = x.shape
     x = x.copy()
@@ -68,7 +72,7 @@ def levenberg_marquardt(
     eye = np.eye(n)
     for _ in range(max_iterations):
         rows = np.flatnonzero(active)
-        if rows.size == 0:
+        if rows.size == 0 or time.time() > deadline:
             break
         ra, jac = residual(x[rows], rows, True)
         free = ~frozen[rows]

@@ -16,6 +16,7 @@ compiled form of :mod:`linkage_micp.kinematics.core`'s formulas.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -76,6 +77,7 @@ class Problem:
     penalty_weight: float = 0.0
     timing: str = "timed"       # "free": the sample angles are the gap logits after the geometry
     checks: np.ndarray = field(default_factory=lambda: np.empty(0))   # free: fixed angles after the grid
+    deadline: float = math.inf  # time.time() after which no Levenberg-Marquardt iteration starts
 
     @property
     def geometry(self) -> int:
