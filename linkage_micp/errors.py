@@ -18,6 +18,7 @@ __all__ = [
     "OutputBusyError",
     "Interrupted",
     "interruption",
+    "interrupting_signal",
 ]
 
 
@@ -83,3 +84,10 @@ def interruption(exc: BaseException) -> KeyboardInterrupt | None:
         seen.add(id(exc))
         exc = exc.__cause__ or exc.__context__
     return None
+
+
+def interrupting_signal(exc: BaseException) -> str | None:
+    """The name of the signal whose interruption ``exc`` is (:func:`interruption`): that of an
+    :class:`Interrupted`, ``"SIGINT"`` for a plain Ctrl-C; None when ``exc`` is no interruption."""
+    stop = interruption(exc)
+    return None if stop is None else getattr(stop, "signal", "SIGINT")

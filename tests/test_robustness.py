@@ -397,7 +397,7 @@ def test_an_interruption_inside_compiled_code_is_still_the_interruption():
     """A signal handler's Interrupted raised while numba's dispatcher calls back into Python
     reaches the caller as a SystemError chained to it: errors.interruption finds it; any other
     error is not one."""
-    from linkage_micp.errors import Interrupted, interruption
+    from linkage_micp.errors import Interrupted, interrupting_signal, interruption
 
     try:
         try:
@@ -405,5 +405,6 @@ def test_an_interruption_inside_compiled_code_is_still_the_interruption():
         except Interrupted as stop:
             raise SystemError("returned a result with an exception set") from stop
     except SystemError as wrapped:
-        assert interruption(wrapped).signal == "SIGTERM"
+        assert interruption(wrapped).signal == "SIGTERM" and interrupting_signal(wrapped) == "SIGTERM"
     assert interruption(SystemError("plain")) is None and interruption(ValueError()) is None
+    assert interrupting_signal(KeyboardInterrupt()) == "SIGINT" and interrupting_signal(ValueError()) is None

@@ -8,7 +8,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from ..errors import LinkageMicpError, interruption
+from ..errors import LinkageMicpError, interrupting_signal
 from .common import PROG, SUBCOMMANDS
 from .signals import SIGNALS, signal_exit
 
@@ -49,10 +49,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             code = args.run(args)
         except (KeyboardInterrupt, SystemError) as exc:   # errors.Interrupted, or a Ctrl-C before they are in
-            stop = interruption(exc)
-            if stop is None:
+            name = interrupting_signal(exc)
+            if name is None:
                 raise
-            name = getattr(stop, "signal", "SIGINT")
             print(f"{PROG}: error: interrupted by {name}; nothing was written", file=sys.stderr)
             return signal_exit(name)
         except (LinkageMicpError, OSError) as exc:

@@ -58,23 +58,16 @@ the :func:`~linkage_micp.enumeration.redundant` topologies, screens every other 
 :func:`default_starts` starts and runs the successive halving to its end (:func:`default_work`)."""
 
 DEEP_STARTS = 2
-"""Starts per crank direction of round 0 from :data:`SCREEN_FROM` nodes (:func:`default_starts`).
-A fit's cost is mostly its Levenberg-Marquardt iterations, run on all its starts at once, so 2
-starts cost about half as much as 8 (0.46 s against 0.94 s per 7-node topology, one process at
-load 2-3) and reach every topology twice as soon; the halving then doubles the starts of the
-better half each round. Fewer iterations instead (1 start, 30 iterations) ranked the hidden
-topology of two 7-node targets 84th and 78th of 149, no better than chance."""
+"""Starts per crank direction of round 0 from :data:`SCREEN_FROM` nodes (:func:`default_starts`):
+2 starts cost about half as much as 8 (a fit's cost is mostly its Levenberg-Marquardt iterations
+over all its starts at once) and reach every topology twice as soon."""
 
 SCREEN_FROM = 8
-"""Smallest ``max_nodes`` whose round 0 screens with :data:`DEEP_STARTS` starts instead of 8
-(:func:`default_starts`): the 1,049 topologies of up to 8 nodes, whose 2-start halving the
-clock already cuts. At K = 7 (149 topologies) 8 starts fit in the time and rank far better: on
-hidden 7-node cases 1-4 of ``benchmarks/deep_recovery.py`` a 2-start round 0 ranked the hidden
-topology 92nd, 10th, 17th and 77th (best rms_rel 1.6e-3, 2.0e-4, 1.8e-4, 2.4e-4), an 8-start
-one 26th, 1st, 19th and 46th (4.5e-4, 1.4e-4, 7.6e-5, 5.1e-5), in 26-33 s against 12-17 s
-serially (``find_incumbents(unit, 7, n_starts=..., rounds=1, box=DEEP_BOX)``); case 1, whose
-hidden topology the 2-start round dropped, is then recovered (4.4e-5 after the incumbent
-stage's whole halving, 98 s on 2 workers)."""
+"""Smallest ``max_nodes`` whose round 0 screens with :data:`DEEP_STARTS` starts instead of 8: the
+1,049 topologies of up to 8 nodes, whose 2-start halving the clock already cuts. At K = 7 (149)
+8 starts fit in the time and rank the hidden topology of ``benchmarks/deep_recovery.py``'s cases
+1-4 26th, 1st, 19th and 46th, where 2 starts ranked it 92nd, 10th, 17th and 77th and lost case 1
+(``docs/scaling.md``)."""
 
 DEEP_REFINED = 8
 """Topologies whose best candidates the deep search refines at its end (the final leader alone
@@ -89,14 +82,10 @@ its end: the fitting rounds stop at the rest, so that a search the clock stops s
 
 DEEP_BOX = 10.0
 """The soft ``box`` (normalized units: target sizes) of the deep search's fits, and the hard one
-of their refinement (the pipeline's choice, ``synthesis.incumbents``), where up to K = 6 both
-keep their default of 5. Longer chains reach further from their end effector: of 150 random
-non-degenerate 7-node linkages (``references.random_linkage``, T = 14) 6.7 % have their crank
-centre or a node at crank angle 0 more than 5 target sizes from the path's centre, 2 % more
-than 10 (8-node: 8 %, 2 %). Such a linkage is no fit's answer in the box of 5: on hidden case 1
-of ``benchmarks/deep_recovery.py`` (K = 7, reaching 5.3), 512 to 4,096 starts of its own
-topology ended at rms_rel 3.0e-4 to 3.6e-4 in that box, and 2,048 starts found 5.5e-5 in a box
-of 10."""
+of their refinement (``synthesis.incumbents``; 5 up to K = 6). Longer chains reach further: of
+150 random non-degenerate 7-node linkages 6.7 % have a node more than 5 target sizes from the
+path's centre (8-node: 8 %); on such a case (``benchmarks/deep_recovery.py`` K = 7 case 1) 512
+to 4,096 starts of its own topology ended at rms_rel 3.0e-4 or more in the box of 5."""
 
 KEEP = 4
 """The fewest topologies a round of :func:`find_incumbents` keeps (its ``keep``)."""

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from numpy.typing import ArrayLike
 
-from ..errors import SolverUnavailableError, interruption
+from ..errors import SolverUnavailableError, interrupting_signal
 from ..runner import Runner
 from ..target import check_target
 from ..verify import DEFAULT_MIN_TRANSMISSION_ANGLE
@@ -131,10 +131,9 @@ def synthesize(
                 if micp:
                     _after_incumbents(run)
     except (KeyboardInterrupt, SystemError) as exc:   # Ctrl-C, or errors.Interrupted from a signal handler
-        stop = interruption(exc)
-        if stop is None:
+        interrupted = interrupting_signal(exc)
+        if interrupted is None:
             raise
-        interrupted = getattr(stop, "signal", "SIGINT")
         run.note("interrupted", f"{interrupted}: stopped; keeping the candidates verified so far")
     run.note("done", "verified linkage found" if run.best() else "no verified linkage")
     return run.result(interrupted)
