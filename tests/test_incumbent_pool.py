@@ -111,7 +111,7 @@ def test_halving_work_counts_the_whole_schedule():
 def test_round_zero_screens_with_fewer_starts_only_from_eight_nodes():
     """K = 7 fits its 149 topologies with 8 starts in round 0 (its whole halving fits in the
     time), K = 8 screens its 1,049 with DEEP_STARTS; the default work is that whole halving."""
-    from linkage_micp.incumbent.engine import (DEEP_STARTS, MAX_STARTS, KEEP, SCREEN_FROM, default_starts,
+    from linkage_micp.incumbent.schedule import (DEEP_STARTS, MAX_STARTS, KEEP, SCREEN_FROM, default_starts,
                                                default_work, searched_topologies)
 
     assert [default_starts(k) for k in (4, 6, 7)] == [8, 8, 8]
@@ -131,7 +131,7 @@ def test_the_deep_search_gives_the_serial_answer_on_two_workers():
     import functools
 
     from linkage_micp.enumeration import redundant
-    from linkage_micp.incumbent.engine import searched_topologies
+    from linkage_micp.incumbent.schedule import searched_topologies
 
     chosen = tuple(t for t in searched_topologies(7) if t.size == 7)[:3]
     options = dict(seed=5, rounds=3, time_budget=600.0, admit=functools.partial(_deep_admit, chosen))

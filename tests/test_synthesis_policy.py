@@ -132,7 +132,7 @@ def test_the_fits_box_widens_for_the_deep_search_and_under_an_angle(max_nodes, d
     chains get DEEP_BOX, and a minimum angle above the default ANGLE_BOX (far pivots)."""
     from types import SimpleNamespace
 
-    from linkage_micp.incumbent.engine import DEEP_BOX
+    from linkage_micp.incumbent.schedule import DEEP_BOX
     from linkage_micp.incumbent.fit import ANGLE_BOX
     from linkage_micp.synthesis.incumbents import _box
 

@@ -60,7 +60,8 @@ with derivatives, residuals), :mod:`~linkage_micp.incumbent.kernel` (that forwar
 compiled), :mod:`~linkage_micp.incumbent.starts` (random and aligned starts,
 pinned nodes), :mod:`~linkage_micp.incumbent.least_squares` (Levenberg-Marquardt, :func:`hinge`),
 :mod:`~linkage_micp.incumbent.fit` (:class:`FitSetup`, :func:`fit_topology`),
-:mod:`~linkage_micp.incumbent.halving` (the start schedule), :mod:`~linkage_micp.incumbent.pool`
+:mod:`~linkage_micp.incumbent.halving` (successive halving), :mod:`~linkage_micp.incumbent.schedule`
+(the work, topologies and starts per K), :mod:`~linkage_micp.incumbent.pool`
 (each round's fits as tasks on a :class:`~linkage_micp.runner.Runner`, taken in order) and
 :mod:`~linkage_micp.incumbent.engine` (:func:`find_incumbents`); every formula of the mechanism
 is :mod:`linkage_micp.kinematics.core`'s.
@@ -68,10 +69,11 @@ is :mod:`linkage_micp.kinematics.core`'s.
 
 from __future__ import annotations
 
-from .engine import DEFAULT_WORK, Candidate, Incumbents, default_refine_below, default_work, find_incumbents
+from .engine import Candidate, Incumbents, default_refine_below, find_incumbents
 from .fit import Fit, FitSetup, fit_topology
 from .least_squares import hinge
 from .problem import FitView, Penalty
+from .schedule import DEFAULT_WORK, default_work
 
 __all__ = ["Fit", "Candidate", "Incumbents", "FitSetup", "FitView", "Penalty", "hinge", "fit_topology", "find_incumbents",
            "DEFAULT_WORK", "default_refine_below", "default_work"]

@@ -106,10 +106,10 @@ def _refine_in_user_units(run: Run, refine: Callable[[Linkage, np.ndarray], Any]
 
 def _box(run: Run) -> dict[str, float]:
     """The ``box`` keyword (normalized units) of the engine's fits and of refinement: their
-    defaults up to K = 6, :data:`~linkage_micp.incumbent.engine.DEEP_BOX` in the deep search
+    defaults up to K = 6, :data:`~linkage_micp.incumbent.schedule.DEEP_BOX` in the deep search
     (longer chains reach further), or :data:`~linkage_micp.incumbent.fit.ANGLE_BOX` when the
     minimum angle is above the default (far pivots keep the angle large)."""
-    from ..incumbent.engine import DEEP_BOX, deep_search
+    from ..incumbent.schedule import DEEP_BOX, deep_search
     from ..incumbent.fit import ANGLE_BOX
 
     if run.settings.min_transmission_angle > DEFAULT_MIN_TRANSMISSION_ANGLE:
