@@ -397,7 +397,6 @@ def test_fits_in_memory_chunks_are_the_same_fits(monkeypatch):
     assert [f.linkage.to_dict() for f in chunked] == [f.linkage.to_dict() for f in whole]
 
 
-
 def test_no_fit_iterates_past_its_deadline():
     """A deadline already passed (what the engine gives its tasks once its fitting time is
     spent) leaves every start where it was aligned: the fits are the unfitted starts, whose
@@ -413,6 +412,7 @@ def test_no_fit_iterates_past_its_deadline():
     residual = lambda p, rows, jac: (p, np.broadcast_to(np.eye(2), (len(p), 2, 2)) if jac else None)  # noqa: E731
     assert np.array_equal(ls.levenberg_marquardt(residual, x, 50, np.zeros((1, 2), bool), deadline=0.0)[0], x)
     assert np.abs(ls.levenberg_marquardt(residual, x, 50, np.zeros((1, 2), bool))[0]).max() < 1e-6
+
 
 def test_candidates_below_the_required_angle_rank_after_those_above():
     """A closer fit that misses the angle verification will ask ranks after one that meets it."""

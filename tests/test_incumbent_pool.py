@@ -107,7 +107,6 @@ def test_halving_work_counts_the_whole_schedule():
     assert sum(seen) == halving_work(149, 2, 256, 4) == 2 * (149 + 2 * 75 + 4 * 38 + 8 * 19 + 16 * 10 + 32 * 5 + 64 * 4)
 
 
-
 def test_round_zero_screens_with_fewer_starts_only_from_eight_nodes():
     """K = 7 fits its 149 topologies with 8 starts in round 0 (its whole halving fits in the
     time), K = 8 screens its 1,049 with DEEP_STARTS; the default work is that whole halving."""
@@ -118,6 +117,7 @@ def test_round_zero_screens_with_fewer_starts_only_from_eight_nodes():
     assert default_starts(SCREEN_FROM) == DEEP_STARTS < 8 and SCREEN_FROM == 8
     assert default_work(7) == 2 * halving_work(len(searched_topologies(7)), 8, MAX_STARTS, KEEP) == 16_816
     assert default_work(8) == 2 * halving_work(len(searched_topologies(8)), DEEP_STARTS, MAX_STARTS, KEEP)
+
 
 def _deep_admit(chosen, topology):
     """Topologies of up to 4 nodes and the ``chosen`` larger ones (module level: picklable)."""
